@@ -114,6 +114,29 @@ class NavigationEKF:
         self._pending_dt, self._pending_turn = dt, turn
         self._pending_x = None if px is None else px.copy()
 
+    def substitute(self, i: int, row: np.ndarray, offset: float) -> None:
+        """Replace state ``i`` by ``row @ x + offset`` (a linear function of the state, its
+        own old value included): ``x_i = row x + offset``, ``P = A P A^T`` with ``A`` the
+        identity whose row ``i`` is ``row``. Exact; the odometer phase after a count."""
+        P = self.P
+        A = self._I.copy()
+        A[i] = row
+        x = self.x.copy()
+        x[i] = float(row @ self.x) + offset
+        P = A @ P @ A.T
+        self.x, self._P = x, 0.5 * (P + P.T)
+
+    def restart_state(self, i: int, variance: float) -> None:
+        """Make state ``i`` a fresh, independent draw: mean 0, ``variance``, no
+        correlation (the odometer phase after a count the filter did not use)."""
+        P = self.P.copy()
+        P[i, :] = 0.0
+        P[:, i] = 0.0
+        P[i, i] = variance
+        self.x = self.x.copy()
+        self.x[i] = 0.0
+        self._P = P
+
     # -- time update -------------------------------------------------------------------------
     def predict(self, omega_meas: float, dt: float) -> None:
         """Propagate ``dt`` s with the measured heading rate held (rad/s, clockwise +)."""

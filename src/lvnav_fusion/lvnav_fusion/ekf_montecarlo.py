@@ -8,7 +8,10 @@ steady-state cross-track error of the thesis baseline (Table 6.1).
 filter where the thesis's two models differ (Section 5.3 vs 5.4): the filter's gyro
 bias is a random walk with the initial variance of the reference's constant plus drift;
 its acceleration model nearly off (the true acceleration is zero on the straight road);
-its odometer noise the RMS of the real quantization error, ``S_o / sqrt(6)``. NEES is
+its odometer noise the RMS of the real quantization error, ``S_o / sqrt(6)`` for the
+white model, and the filter's odometer model the pulse phase (``filter.
+odometer_quantization_model: phase``: the simulator counts pulses, so consecutive
+intervals share a phase; ``--odometer-model white`` keeps Eq. 5.28's white noise). NEES is
 taken over the states the truth defines: ``px, py, V, theta, gyro_bias, odo_sf_bias``
 and the total GPS bias per axis (``H_bias x``).
 
@@ -41,6 +44,7 @@ def matched_overrides() -> dict[str, Any]:
         'filter.acceleration_psd': 1e-6,
         'filter.initial.acceleration_rms_m_s2': 0.01,
         'filter.odometer_quantization_noise_fraction': 1.0 / math.sqrt(6.0),
+        'filter.odometer_quantization_model': 'phase',
         'gyro.scale_factor_error_fraction': 0.0,
         'truth.errors_rate_hz': 10.0,
     }
@@ -170,13 +174,16 @@ def chi2_bounds(dof_total: int, runs: int, prob: float = 0.95) -> tuple[float, f
 
 
 def consistency(preset: str, runs: int, duration_s: float, first_seed: int = 1,
-                settle_s: float = 0.0) -> dict[str, Any]:
-    """Average NEES per evaluation time and average NIS per sensor over ``runs``."""
+                settle_s: float = 0.0, overrides: Mapping[str, Any] | None = None,
+                ) -> dict[str, Any]:
+    """Average NEES per evaluation time and average NIS per sensor over ``runs``
+    (configuration: ``preset``, :func:`matched_overrides`, then ``overrides``)."""
     from lvnav_sim.config import load_config
 
     results = []
     for seed in range(first_seed, first_seed + runs):
         over = dict(matched_overrides())
+        over.update(overrides or {})
         over.update({'run.seed': seed, 'run.duration_s': duration_s, 'gps.outages': []})
         results.append(run_once(load_config(preset, overrides=over)))
     n_t = min(len(r.t) for r in results)
@@ -245,10 +252,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--duration', type=float, default=300.0)
     p.add_argument('--steady-from', type=float, default=300.0)
     p.add_argument('--presets', nargs='+', default=['sa-on', 'sa-off', 'dgps'])
+    p.add_argument('--odometer-model', choices=['phase', 'white'], default='phase',
+                   help='consistency: the filter odometer model (default: phase)')
     args = p.parse_args(argv)
     for preset in args.presets:
         if args.what == 'consistency':
-            print(preset, consistency(preset, args.runs, args.duration))
+            over = {'filter.odometer_quantization_model': args.odometer_model}
+            print(preset, consistency(preset, args.runs, args.duration, overrides=over))
         else:
             print(preset, accuracy(preset, args.runs, args.duration, args.steady_from))
         sys.stdout.flush()

@@ -17,6 +17,9 @@ name                   unit    meaning
 ``compass_bias``       rad     if ``compass.enabled``: random walk (Eq. 5.9, 3.20)
 ``gps_heading_bias``   rad     if ``gps_heading.enabled``: random walk (Eq. 5.9)
 ``odo_sf_bias``        m       if ``odometer.enabled``: S_b per pulse, 1st-order GM (5.10)
+``odo_phase``          m       if ``filter.odometer_quantization_model`` is ``phase``: the
+                               distance past the last pulse at the last count, minus
+                               ``S_o/2`` (Eq. 3.22's ``d_k``), constant between counts
 ``gps_lambda_x`` ...   m       if ``gps.enabled``: ``gps_lambda_x, gps_xi_x, gps_lambda_y,
                                gps_xi_y``. SA on/off: 2nd-order GM per axis (Eq. 5.13-5.14,
                                xi in m/s); DGPS: two 1st-order GM per axis (Eq. 5.15-5.16)
@@ -54,7 +57,12 @@ Measurements (``h(x)`` and ``H`` from :meth:`FilterModel.measure`):
   term as in Eq. 5.28 (the spec README: Eq. 3.29-3.33 disagree, 5.28 follows Eq. 3.21).
   The state is the one at the *end* of the interval, so the acceleration term is
   ``-a T^2/2`` (Eq. 5.28 writes ``+a T^2/2`` for the state at its start; the same
-  distance). R = ``(filter.odometer_quantization_noise_fraction S_o)^2``;
+  distance). R = ``(filter.odometer_quantization_noise_fraction S_o)^2`` (``white``, the
+  thesis). With ``filter.odometer_quantization_model: phase`` the quantization error of an
+  interval is ``d_k-1 - d_k`` (Section 3.4): ``h`` adds the state ``odo_phase`` (``d_k-1``)
+  and R is the variance of one phase, ``S_o^2 / 12``; after the update the phase state
+  becomes this count's ``d_k = h(x) + odo_phase - z`` (:meth:`FilterModel.phase_after_count`),
+  so consecutive intervals share it, as counted pulses do;
 - ``'speed'``: a wheel-odometry speed (``nav_msgs/Odometry`` twist), the odometer model
   divided by ``T`` with ``N = V T / S_o``: ``V - (S_b + K_S_b V) V / S_o``;
 - ``'compass'`` / ``'gps_heading'``: ``theta + theta_b`` (Eq. 5.29), residual wrapped;
@@ -244,6 +252,8 @@ def _discretize_block(proc: ErrorProcess, dt: float) -> tuple[np.ndarray, np.nda
     (second-order); anything else, or long steps, by the process's own Van Loan."""
     if isinstance(proc, RandomWalk):
         return np.ones((1, 1)), np.array([[proc.psd * dt]])
+    if isinstance(proc, RandomConstant):
+        return np.ones((1, 1)), np.zeros((1, 1))
     if isinstance(proc, FirstOrderGaussMarkov):
         x = -dt / proc.tau_s
         return (np.array([[math.exp(x)]]),
@@ -280,6 +290,7 @@ class FilterModel:
     odometer_scale_m: float
     odometer_speed_rate_s: float
     odometer_noise_m: float
+    odometer_phase: bool
     gps_noise_m: float
     heading_noise: Mapping[str, float]
     speed_noise_m_s: float
@@ -336,6 +347,10 @@ class FilterModel:
             proc = FirstOrderGaussMarkov.from_rms(tau, rms)   # u = 2 rms^2 / tau (Table A.1)
             add(['odo_sf_bias'], _with_initial(
                 proc, (cfg['filter.initial.odometer_scale_factor_bias_rms_fraction'] * S_o)**2))
+        phase = bool(cfg['odometer.enabled']
+                     and cfg['filter.odometer_quantization_model'] == 'phase')
+        if phase:                                      # Section 3.4: d_k ~ U(0, S_o)
+            add(['odo_phase'], RandomConstant(variance=S_o * S_o / 12.0))
         gps_mode = None
         if cfg['gps.enabled']:
             gps_mode = cfg['gps.mode']
@@ -373,7 +388,9 @@ class FilterModel:
             gps_mode=gps_mode,
             odometer_scale_m=S_o,
             odometer_speed_rate_s=cfg['filter.odometer_speed_error_rate'],
-            odometer_noise_m=cfg['filter.odometer_quantization_noise_fraction'] * S_o,
+            odometer_noise_m=(S_o / math.sqrt(12.0) if phase else
+                              cfg['filter.odometer_quantization_noise_fraction'] * S_o),
+            odometer_phase=phase,
             gps_noise_m=cfg['filter.gps_noise_rms_m'],
             heading_noise=heading_noise,
             speed_noise_m_s=cfg['filter.speed_noise_rms_m_s'],
@@ -520,6 +537,8 @@ class FilterModel:
             H[0, _A] = -0.5 * T * T
             if 'odo_sf_bias' in idx:
                 H[0, idx['odo_sf_bias']] = -N
+            if self.odometer_phase:                    # + d_k-1 (- d_k is the noise)
+                H[0, idx['odo_phase']] = 1.0
             return H @ x, H
         if sensor == 'speed':                          # Eq. 5.28 / T with N = V T / S_o
             H = np.zeros((1, n))
@@ -548,6 +567,15 @@ class FilterModel:
             H[0, _PX], H[0, _PY] = np.cos(road), -np.sin(road)
             return H @ x, H
         raise ValueError(f'unknown measurement kind {sensor!r}; known: {", ".join(SENSORS)}')
+
+    def phase_after_count(self, x: np.ndarray, distance_m: float, *, pulses: float,
+                          interval_s: float) -> tuple[int, np.ndarray, float]:
+        """The pulse phase of the count just fused as a linear function of the state:
+        ``(i, row, offset)`` with ``d_k = row @ x + offset`` to put in state ``i``
+        (``odo_phase``): from ``z = h(x) + d_k-1 - d_k`` (Eq. 3.22, 5.28), ``d_k = h(x) +
+        d_k-1 - z``; ``h`` is linear in ``x`` given ``pulses``."""
+        _, H = self.measure('odometer', x, pulses=pulses, interval_s=interval_s)
+        return self.index['odo_phase'], H[0], -float(distance_m)
 
     def default_R(self, sensor: str) -> np.ndarray:
         """The filter's own measurement covariance of a kind (Table A.3)."""
@@ -626,6 +654,10 @@ def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearizati
     """The linearized filter about ``nominal`` (Eq. 2.49-2.53, 5.3-5.35), from the same
     :class:`FilterModel` the EKF runs. Steps of ``nominal.t``; ``dt`` must be > 0."""
     model = FilterModel.from_config(cfg)
+    if model.odometer_phase:
+        raise ValueError('filter.odometer_quantization_model: phase replaces a state after '
+                         'each count, which the linearized filter of Section 2.4 cannot '
+                         'express; the sensitivity analysis needs white (Eq. 5.28)')
     t = np.asarray(nominal.t, dtype=float)
     K = t.size
     if K < 2:

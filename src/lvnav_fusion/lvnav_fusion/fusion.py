@@ -318,15 +318,15 @@ class FusionCore:
         aux = self._aux
         count = float(meas.value[0])
         if aux.count is None:
-            aux.count, aux.count_t = count, meas.stamp
+            self._rereference(count, meas.stamp)
             return PushResult(True)
         delta = (count - aux.count) % _COUNT_MODULUS          # a 2**32 wrap is legal
         interval = meas.stamp - aux.count_t
         if delta > _COUNT_MODULUS // 2:
-            aux.count, aux.count_t = count, meas.stamp        # re-reference after the fault
+            self._rereference(count, meas.stamp)               # re-reference after the fault
             return PushResult(False, 'backwards')
         if interval <= 0.0 or delta * self.scale_m > _MAX_SPEED_M_S * interval:
-            aux.count, aux.count_t = count, meas.stamp
+            self._rereference(count, meas.stamp)
             return PushResult(False, 'implausible')
         if aux.initialized and interval < self.odometer_interval_s - 1e-6:
             return PushResult(True)               # differenced over the filter period T
@@ -343,9 +343,26 @@ class FusionCore:
             aux.pulse_rate + PULSE_RATE_WEIGHT * (rate - aux.pulse_rate))
         if not aux.initialized or not self.model.has('odo_sf_bias'):
             return PushResult(True)
-        rec = self.ekf.update('odometer', [delta * self.scale_m], meas.cov, stamp=meas.stamp,
+        distance = delta * self.scale_m
+        rec = self.ekf.update('odometer', [distance], meas.cov, stamp=meas.stamp,
                               pulses=pulses, interval_s=interval)   # Eq. 5.25, 5.28
+        if self.model.odometer_phase:             # this count's phase d_k (Eq. 3.22)
+            if rec.accepted:
+                self.ekf.substitute(*self.model.phase_after_count(
+                    self.ekf.x, distance, pulses=pulses, interval_s=interval))
+            else:
+                self._restart_phase()
         return PushResult(rec.accepted, rec.reason, rec)
+
+    def _rereference(self, count: float, stamp: float) -> None:
+        """Difference later counts from this one; its pulse phase is a fresh draw."""
+        self._aux.count, self._aux.count_t = count, stamp
+        self._restart_phase()
+
+    def _restart_phase(self) -> None:
+        if self.model.odometer_phase and self._aux.initialized:
+            self.ekf.restart_state(self.model.index['odo_phase'],
+                                   self.model.odometer_noise_m**2)
 
     def _on_speed(self, meas: Measurement) -> PushResult:
         self._aux.speed = float(meas.value[0])

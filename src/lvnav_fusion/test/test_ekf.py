@@ -106,3 +106,46 @@ def test_nis_of_a_singular_innovation_covariance_is_infinite():
 def test_gate_probability_out_of_range_is_refused():
     with pytest.raises(ValueError, match='gate probability must be in'):
         _ekf(gate_probability=0.0)
+
+
+def test_phase_substitution_equals_fusing_the_count_with_the_next_phase_as_a_state():
+    # Section 3.4: z = h(x) + d_k-1 - d_k. Update with R = var(d_k), then substitute
+    # d_k = h(x) + d_k-1 - z, must equal: augment d_k ~ N(0, var) as a state, fuse z
+    # exactly (no noise), drop d_k-1.
+    ekf = _ekf(**{'filter.odometer_quantization_model': 'phase'})
+    model = ekf.model
+    i = model.index['odo_phase']
+    for _ in range(3):
+        ekf.predict(0.0, 0.5)
+        ekf.update('gps', ekf.x[:2] + np.array([0.5, 2.0]))
+    x, P = ekf.x.copy(), ekf.P.copy()
+    z, var = 4.93, model.default_R('odometer')[0, 0]
+    _, H = model.measure('odometer', x, pulses=25.0, interval_s=0.5)
+    n = model.n
+    xa = np.append(x, 0.0)
+    Pa = np.zeros((n + 1, n + 1))
+    Pa[:n, :n], Pa[n, n] = P, var
+    Ha = np.append(H[0], -1.0)
+    Sa = Ha @ Pa @ Ha
+    Ka = Pa @ Ha / Sa
+    xa = xa + Ka * (z - Ha @ xa)
+    Pa = Pa - np.outer(Ka, Ha @ Pa)
+    keep = [j for j in range(n + 1) if j != i]            # d_k takes d_k-1's place
+    order = [*keep[:i], n, *keep[i:n - 1]]
+    expected_x, expected_P = xa[order], Pa[np.ix_(order, order)]
+    rec = ekf.update('odometer', [z], pulses=25.0, interval_s=0.5)
+    assert rec.accepted
+    ekf.substitute(*model.phase_after_count(ekf.x, z, pulses=25.0, interval_s=0.5))
+    np.testing.assert_allclose(ekf.x, expected_x, atol=1e-12)
+    np.testing.assert_allclose(ekf.P, expected_P, atol=1e-12)
+
+
+def test_restart_state_makes_an_independent_fresh_draw():
+    ekf = _ekf(**{'filter.odometer_quantization_model': 'phase'})
+    i = ekf.model.index['odo_phase']
+    ekf.predict(0.0, 0.5)
+    ekf.update('odometer', [5.1], pulses=25.0, interval_s=0.5)
+    assert np.count_nonzero(ekf.P[i]) > 1                 # correlated after a count
+    ekf.restart_state(i, 0.01)
+    assert ekf.x[i] == 0.0 and ekf.P[i, i] == 0.01
+    assert np.count_nonzero(ekf.P[i]) == 1 and np.count_nonzero(ekf.P[:, i]) == 1

@@ -242,3 +242,44 @@ def test_linearize_rejects_a_nominal_that_goes_back_in_time():
     nom = NominalTrajectory(np.array([0.0, 1.0, 0.5]), np.ones(3), np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match='strictly increasing'):
         linearize(nom, cfg)
+
+
+def test_phase_quantization_model_adds_the_pulse_phase_with_the_variance_of_one_phase():
+    model = _model(**{'filter.odometer_quantization_model': 'phase'})
+    i = model.index['odo_phase']
+    S_o = 0.20
+    assert model.initial_covariance()[i, i] == pytest.approx(S_o**2 / 12.0)
+    assert model.default_R('odometer')[0, 0] == pytest.approx(S_o**2 / 12.0)
+    Phi, Q, _ = model.transition(np.zeros(model.n), 0.0, 0.5)
+    assert Phi[i, i] == 1.0 and Q[i, i] == 0.0            # constant between counts
+    assert 'odo_phase' not in _model().names              # white (Eq. 5.28) by default
+
+
+def test_phase_model_distance_adds_the_previous_phase_to_eq_5_28():
+    white = _model()
+    phase = _model(**{'filter.odometer_quantization_model': 'phase'})
+    x = np.zeros(phase.n)
+    x[2] = 10.0
+    x[phase.index['odo_phase']] = 0.03
+    h, H = phase.measure('odometer', x, pulses=25.0, interval_s=0.5)
+    h_white, _ = white.measure('odometer', x[:white.n], pulses=25.0, interval_s=0.5)
+    assert h[0] == pytest.approx(h_white[0] + 0.03)
+    np.testing.assert_allclose(H @ x, h)
+
+
+def test_phase_after_count_is_the_phase_the_count_implies():
+    model = _model(**{'filter.odometer_quantization_model': 'phase'})
+    x = np.zeros(model.n)
+    x[2] = 10.0
+    x[model.index['odo_phase']] = 0.03                    # d_k-1
+    z = 4.95                                              # counted S_o N
+    i, row, offset = model.phase_after_count(x, z, pulses=25.0, interval_s=0.5)
+    h, _ = model.measure('odometer', x, pulses=25.0, interval_s=0.5)
+    assert i == model.index['odo_phase']
+    assert row @ x + offset == pytest.approx(h[0] - z)    # z = h - d_k  =>  d_k = h - z
+
+
+def test_linearize_refuses_the_phase_model_it_cannot_express():
+    cfg = load_config('sa-on', overrides={'filter.odometer_quantization_model': 'phase'})
+    with pytest.raises(ValueError, match='sensitivity analysis needs white'):
+        linearize(NominalTrajectory.straight(10.0, 0.5, 10.0), cfg)

@@ -192,3 +192,15 @@ def test_a_large_compass_disturbance_is_rejected_by_the_innovation_test():
     res = core.push(Measurement.of('compass', 20.05, 1.0))     # 57 deg off
     assert res.reason == 'gate'
     assert abs(core.estimate().get('theta')) < 0.05
+
+
+def test_with_the_phase_model_a_backwards_count_restarts_the_pulse_phase():
+    core = _fuse(_drive(10.0, V=10.37), _cfg(**{'compass.enabled': True,
+                                                'filter.odometer_quantization_model': 'phase'}))
+    i = core.model.index['odo_phase']
+    assert np.count_nonzero(core.ekf.P[i]) > 1            # learned from the counts
+    assert core.push(Measurement.of('odometer', 10.5, 100.0)).reason == 'backwards'
+    P = core.ekf.P
+    assert P[i, i] == pytest.approx(0.2**2 / 12.0) and np.count_nonzero(P[i]) == 1
+    assert core.push(Measurement.of('odometer', 11.0, 125.0)).accepted
+
