@@ -11,8 +11,14 @@
   gyro volts at 50 Hz, odometer pulses at 10 Hz, a GPS fix and a compass heading at
   1 Hz in real time for 20 s; latency = receipt of ``/lvnav/fusion/odometry`` stamped
   like an input minus that input's publish time (both on the probe's monotonic clock;
-  includes two DDS hops on loopback). Aim: p99 under 2 ms. Needs the ROS environment
-  (``make bench`` runs inside the network namespace); skipped with a note otherwise.
+  includes two DDS hops on loopback and the probe's own executor: an upper bound of the
+  node's latency). Aim: p99 under 2 ms. ``ekf_node_latency_p99_fix_stamps``: the same
+  over the 2 % of samples whose stamp also carries a fix, a compass heading and an
+  odometer count (the gyro sample completes them: four inputs applied, then published).
+  ``ekf_node_callback_p50/p99``: the node's own figures from ``/diagnostics`` (callback
+  entry of the last input -> estimate published; the filter work without DDS). The node
+  and the probe spin rclpy's ``EventsExecutor``. Needs the ROS environment (``make
+  bench`` runs inside the network namespace); skipped with a note otherwise.
 
     python bench/bench_ekf.py      (or make bench)
 """
@@ -76,12 +82,13 @@ def _offline_hour() -> tuple[float, int]:
     return time.perf_counter() - t0, len(records)
 
 
-def _node_latency(duration_s: float = 20.0) -> tuple[float, float, int] | None:
+def _node_latency(duration_s: float = 20.0) -> dict[str, float] | None:
     try:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import Vector3Stamped
         from nav_msgs.msg import Odometry
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Imu, JointState, NavSatFix
@@ -95,7 +102,7 @@ def _node_latency(duration_s: float = 20.0) -> tuple[float, float, int] | None:
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = Node('bench_ekf_latency', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = EventsExecutor(context=ctx)
     ex.add_node(node)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     pubs = {
@@ -105,13 +112,23 @@ def _node_latency(duration_s: float = 20.0) -> tuple[float, float, int] | None:
         'compass': node.create_publisher(Imu, '/lvnav/compass/heading', qos)}
     sent: dict[int, float] = {}
     lat: list[float] = []
+    lat_fix: list[float] = []
+    node_figures: dict[str, float] = {}
 
     def got(msg) -> None:
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if t in sent:
-            lat.append(time.monotonic() - sent.pop(t))
+            (lat_fix if (t - 10**9) % 10**9 == 0 else lat).append(
+                time.monotonic() - sent.pop(t))
+
+    def diagnostics(msg) -> None:
+        for status in msg.status:
+            for kv in status.values:
+                if kv.key in ('latency_p50_ms', 'latency_p99_ms'):
+                    node_figures[kv.key] = float(kv.value)
 
     node.create_subscription(Odometry, '/lvnav/fusion/odometry', got, 1000)
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics, 10)
     proc = launch('lvnav_fusion', 'ekf_node', ros_args=['-p', 'compass.enabled:=true'],
                   log_path=LOG_PATH)
     try:
@@ -154,7 +171,7 @@ def _node_latency(duration_s: float = 20.0) -> tuple[float, float, int] | None:
             sent[t_ns] = time.monotonic()
             pubs['gyro'].publish(g)
             k += 1
-        end = time.monotonic() + 1.0
+        end = time.monotonic() + 1.5      # the 1 Hz diagnostics after the last input
         while time.monotonic() < end:
             spin()
     finally:
@@ -162,11 +179,15 @@ def _node_latency(duration_s: float = 20.0) -> tuple[float, float, int] | None:
         ex.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-    if len(lat) < 100:
-        SKIPPED.append(f'only {len(lat)} latency samples')
+    if len(lat) < 100 or len(lat_fix) < 5:
+        SKIPPED.append(f'only {len(lat)} + {len(lat_fix)} latency samples')
         return None
-    ms = np.array(lat) * 1e3
-    return float(np.percentile(ms, 50)), float(np.percentile(ms, 99)), len(ms)
+    ms = np.concatenate([lat, lat_fix]) * 1e3
+    out = {'p50': float(np.percentile(ms, 50)), 'p99': float(np.percentile(ms, 99)),
+           'n': float(ms.size), 'p99_fix': float(np.percentile(np.array(lat_fix) * 1e3, 99)),
+           'n_fix': float(len(lat_fix))}
+    out.update({f'node_{k}': v for k, v in node_figures.items()})
+    return out
 
 
 def _numpy_reference_us() -> float:
@@ -199,14 +220,23 @@ def run() -> dict[str, dict]:
                                           'behind the numbers above'}
     lat = _node_latency()
     if lat is not None:
-        p50, p99, m = lat
-        out['ekf_node_latency_p50'] = {'value': p50, 'unit': 'ms', 'baseline': None,
-                                       'ratio': None,
-                                       'what': f'gyro 50 Hz publish -> estimate received '
-                                               f'({m} samples)'}
-        out['ekf_node_latency_p99'] = {'value': p99, 'unit': 'ms', 'baseline': 2.0,
-                                       'ratio': p99 / 2.0,
-                                       'what': 'p99 of the same; baseline = the 2 ms aim'}
+        out['ekf_node_latency_p50'] = {
+            'value': lat['p50'], 'unit': 'ms', 'baseline': None, 'ratio': None,
+            'what': f"gyro 50 Hz publish -> estimate received ({lat['n']:.0f} samples)"}
+        out['ekf_node_latency_p99'] = {
+            'value': lat['p99'], 'unit': 'ms', 'baseline': 2.0, 'ratio': lat['p99'] / 2.0,
+            'what': 'p99 of the same; baseline = the 2 ms aim'}
+        out['ekf_node_latency_p99_fix_stamps'] = {
+            'value': lat['p99_fix'], 'unit': 'ms', 'baseline': 2.0,
+            'ratio': lat['p99_fix'] / 2.0,
+            'what': f"p99 over the {lat['n_fix']:.0f} stamps with a fix, heading and count"}
+        for q in ('p50', 'p99'):
+            if f'node_latency_{q}_ms' in lat:
+                v = lat[f'node_latency_{q}_ms']
+                out[f'ekf_node_callback_{q}'] = {
+                    'value': v, 'unit': 'ms', 'baseline': None, 'ratio': None,
+                    'what': "the node's own figure (/diagnostics): callback entry -> "
+                            'estimate published'}
     return out
 
 

@@ -170,6 +170,70 @@ def test_bad_inputs_over_real_topics_are_rejected_counted_and_the_node_keeps_run
         node.destroy_node()
 
 
+def test_estimates_follow_every_gyro_sample_from_the_first_fix_on(ros_context, tmp_path):
+    # The input merge waits for kinds whose next stamp could still come earlier; a kind
+    # heard once (the first fix) has no period yet and must not hold the gyro back.
+    from geometry_msgs.msg import Vector3Stamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Imu, NavSatFix
+
+    from lvnav_sim.frames import geodetic_from_enu, quaternion_from_heading
+
+    node, ex = _probe(ros_context, 'probe_ekf_first_fix')
+    qos = QoSProfile(depth=RELIABLE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+    gyro = node.create_publisher(Vector3Stamped, '/lvnav/gyro/volts', qos)
+    fix = node.create_publisher(NavSatFix, '/lvnav/gps/fix', qos)
+    compass = node.create_publisher(Imu, '/lvnav/compass/heading', qos)
+    stamps = []
+    node.create_subscription(Odometry, '/lvnav/fusion/odometry',
+                             lambda m: stamps.append(round(m.header.stamp.sec
+                                                           + m.header.stamp.nanosec * 1e-9, 3)),
+                             100)
+    proc = launch('lvnav_fusion', 'ekf_node', log_path=tmp_path / 'ekf.log',
+                  ros_args=['-p', 'compass.enabled:=true', '-p', 'odometer.enabled:=false'])
+    spin = lambda: ex.spin_once(timeout_sec=0.02)  # noqa: E731
+    try:
+        assert wait_until(lambda: all(p.get_subscription_count() >= 1
+                                      for p in (gyro, fix, compass)), 30.0, spin=spin), \
+            (tmp_path / 'ekf.log').read_text(errors='replace')
+        def send_gyro(t):
+            g = Vector3Stamped()
+            _stamp(g, t)
+            g.vector.z = 2.5
+            gyro.publish(g)
+
+        def start(t):   # heading, fix and gyro at t; the filter starts on them
+            c = Imu()
+            _stamp(c, t)
+            c.orientation.x, c.orientation.y, c.orientation.z, c.orientation.w = \
+                quaternion_from_heading(0.0)
+            c.orientation_covariance = [1e6, 0, 0, 0, 1e6, 0, 0, 0, 0.01]
+            compass.publish(c)
+            f = NavSatFix()
+            _stamp(f, t)
+            f.latitude, f.longitude, f.altitude = (float(v) for v in
+                                                   geodetic_from_enu(0.0, 0.0, 0.0, *DATUM))
+            f.status.status = 0
+            fix.publish(f)
+            send_gyro(t)
+            return wait_until(lambda: t in stamps, 1.0, spin=spin)
+
+        # until matched both ways: a sample sent before that is lost, so try again later
+        t0 = next((t for t in (1.0, 3.0, 5.0, 7.0, 9.0) if start(t)), None)
+        assert t0 is not None, 'the filter did not start'
+        for k in range(1, 10):                    # then 0.9 s of gyro, no second fix
+            send_gyro(t0 + 0.1 * k)
+            wait_until(lambda: False, 0.05, spin=spin)
+        expected = [round(t0 + 0.1 * k, 3) for k in range(1, 10)]
+        ok = wait_until(lambda: set(expected) <= set(stamps), 10.0, spin=spin)
+        assert ok, f'estimates at {stamps}\n' + (tmp_path / 'ekf.log').read_text(errors='replace')
+    finally:
+        stop(proc)
+        ex.shutdown()
+        node.destroy_node()
+
+
 @pytest.mark.slow
 def test_sim_node_and_ekf_node_estimates_stay_within_three_sigma_of_the_truth(
         ros_context, tmp_path):

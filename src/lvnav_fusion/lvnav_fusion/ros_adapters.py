@@ -38,7 +38,7 @@ filter health (``initialized``, ``resets``, ``max_sigma_position_m``).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
 
@@ -60,6 +60,7 @@ __all__ = [
     'serialize',
     'stamp_ns',
     'to_measurement',
+    'warm_up',
 ]
 
 ODOMETRY_TOPIC = '/lvnav/fusion/odometry'
@@ -86,6 +87,14 @@ def serialize(msg: Any) -> bytes:
 def deserialize(data: bytes, msgtype: str) -> Any:
     """A rosbags message object from CDR bytes."""
     return _store().deserialize_cdr(bytes(data), msgtype)
+
+
+def warm_up(msgtypes: Iterable[str]) -> None:
+    """Build the type store and the CDR code of ``msgtypes`` and of the outputs now (about
+    0.2 s), not inside the first message's callback."""
+    store = _store()
+    for msgtype in (*msgtypes, 'nav_msgs/msg/Odometry', 'diagnostic_msgs/msg/DiagnosticArray'):
+        store.get_msgdef(msgtype)
 
 
 def input_topics(cfg: Mapping[str, Any]) -> dict[str, tuple[str, str]]:

@@ -12,8 +12,14 @@ from collections.abc import Callable, Sequence
 
 
 def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | None = None,
-             config_errors: tuple[type[BaseException], ...] = ()) -> int:
-    """``rclpy.init``, build the node with ``make_node()``, spin until shutdown."""
+             config_errors: tuple[type[BaseException], ...] = (),
+             events_executor: bool = False) -> int:
+    """``rclpy.init``, build the node with ``make_node()``, spin until shutdown.
+
+    ``events_executor``: spin with rclpy's ``EventsExecutor`` (``rclpy.experimental``,
+    Jazzy), whose C++ event queue dispatches a message without rebuilding a wait set
+    (the latency-critical ``ekf_node``); otherwise rclpy's default executor.
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -22,7 +28,15 @@ def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | N
     code = 0
     try:
         node = make_node()
-        rclpy.spin(node)
+        if events_executor:
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+            executor.add_node(node)
+            while rclpy.ok():         # its spin() busy-waits without dispatching here
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            rclpy.spin(node)
     except config_errors as exc:
         print(f'{name}: configuration error: {exc}', file=sys.stderr, flush=True)
         code = 2

@@ -63,6 +63,7 @@ from lvnav_fusion.ros_adapters import (
     sensor_errors_message,
     serialize,
     to_measurement,
+    warm_up,
 )
 from lvnav_sim.config import ConfigError
 from lvnav_sim.node_runner import run_node
@@ -117,7 +118,9 @@ class EkfNode(Node):
         self.errors_pub = self.create_publisher(DiagnosticArray, SENSOR_ERRORS_TOPIC, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.subs = []
-        for topic, (msgtype, kind) in input_topics(self.cfg).items():
+        inputs = input_topics(self.cfg)
+        warm_up([msgtype for msgtype, _ in inputs.values()])
+        for topic, (msgtype, kind) in inputs.items():
             self.subs.append(self.create_subscription(
                 _msg_class(msgtype), topic, self._callback(kind, msgtype), qos, raw=True))
             self.get_logger().info(f'input {kind}: {topic} ({msgtype})')
@@ -158,7 +161,7 @@ class EkfNode(Node):
             self._note_stamp(name, stamp)
         heapq.heappush(self.pending, (stamp if np.isfinite(stamp) else -np.inf,
                                       next(self.seq), name, meas, start))
-        self._drain(self._merge_horizon())
+        self._drain(self._merge_horizon(), now)
 
     def _note_stamp(self, name: str, stamp: float) -> None:
         last = self.latest_by_kind.get(name)
@@ -169,33 +172,38 @@ class EkfNode(Node):
         self.latest_by_kind[name] = stamp if last is None else max(last, stamp)
 
     def _merge_horizon(self) -> float:
-        """No input heard from recently can still deliver a stamp at or before this."""
+        """No input heard from recently can still deliver a stamp at or before this.
+
+        A kind heard once has no period yet and holds nothing back (were it to, the first
+        fix would hold every gyro sample for a GPS period after start-up); a late record
+        of it goes to the filter's reorder window.
+        """
         if not self.latest_by_kind:
-            return -np.inf
+            return np.inf
         newest = max(self.latest_by_kind.values())
-        horizons = [last + NEXT_STAMP_FRACTION * self.period_by_kind.get(kind, 0.0)
+        horizons = [last + NEXT_STAMP_FRACTION * self.period_by_kind[kind]
                     for kind, last in self.latest_by_kind.items()
-                    if last >= newest - self.merge_max_wait_s]
-        return min(horizons)
+                    if kind in self.period_by_kind and last >= newest - self.merge_max_wait_s]
+        return min(horizons, default=np.inf)
 
     def _flush_if_idle(self) -> None:
         if self.pending and time.monotonic() - self.last_input_wall > self.flush_idle_s:
-            self._drain(np.inf)
+            self._drain(np.inf, self._now_s())
 
-    def _drain(self, horizon: float) -> None:
-        """Apply the waiting inputs with stamps <= ``horizon`` in stamp order, then publish."""
+    def _drain(self, horizon: float, now: float) -> None:
+        """Apply the waiting inputs with stamps <= ``horizon`` in stamp order, then publish
+        (``now``: the node clock, s, for the future-stamp check)."""
         last_start = None
         update = False
         while self.pending and self.pending[0][0] <= horizon:
             _, _, name, meas, start = heapq.heappop(self.pending)
-            self._apply(name, meas)
+            self._apply(name, meas, now)
             last_start = start if last_start is None else max(last_start, start)
             update = update or meas.kind != 'gyro'
         if last_start is not None:
             self._publish_estimate(last_start, update)
 
-    def _apply(self, name: str, meas: Any) -> None:
-        now = self._now_s()
+    def _apply(self, name: str, meas: Any, now: float) -> None:
         result = self.core.push(meas, now=now if now > 0 else None)
         if not result.accepted and result.reason not in ('waiting_for_heading',):
             self._log_rejection(name, result.reason, f'{name} at {meas.stamp:.3f} s: '
@@ -251,7 +259,8 @@ class EkfNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node; exit status 0 on SIGINT/SIGTERM, 2 on a bad configuration."""
-    return run_node(EkfNode, 'ekf_node', args, config_errors=(ConfigError,))
+    return run_node(EkfNode, 'ekf_node', args, config_errors=(ConfigError,),
+                    events_executor=True)
 
 
 if __name__ == '__main__':
