@@ -111,6 +111,7 @@ from lvnav_sim.processes import (
     SecondOrderGaussMarkov,
     StackedProcess,
 )
+from lvnav_sim.sensors import pulse_phase_variance_m2
 
 __all__ = [
     'HEADING_SOURCES',
@@ -350,7 +351,7 @@ class FilterModel:
         phase = bool(cfg['odometer.enabled']
                      and cfg['filter.odometer_quantization_model'] == 'phase')
         if phase:                                      # Section 3.4: d_k ~ U(0, S_o)
-            add(['odo_phase'], RandomConstant(variance=S_o * S_o / 12.0))
+            add(['odo_phase'], RandomConstant(variance=pulse_phase_variance_m2(S_o)))
         gps_mode = None
         if cfg['gps.enabled']:
             gps_mode = cfg['gps.mode']
@@ -388,7 +389,7 @@ class FilterModel:
             gps_mode=gps_mode,
             odometer_scale_m=S_o,
             odometer_speed_rate_s=cfg['filter.odometer_speed_error_rate'],
-            odometer_noise_m=(S_o / math.sqrt(12.0) if phase else
+            odometer_noise_m=(math.sqrt(pulse_phase_variance_m2(S_o)) if phase else
                               cfg['filter.odometer_quantization_noise_fraction'] * S_o),
             odometer_phase=phase,
             gps_noise_m=cfg['filter.gps_noise_rms_m'],

@@ -149,6 +149,7 @@ def _reference_blocks(cfg: Mapping[str, Any], T: float, quantization: str) -> li
         GpsModel,
         GyroModel,
         OdometerModel,
+        pulse_phase_variance_m2,
     )
 
     rng = np.random.default_rng(0)  # the models draw their constants; unused here
@@ -159,7 +160,7 @@ def _reference_blocks(cfg: Mapping[str, Any], T: float, quantization: str) -> li
         blocks.append(_Block(['odo_sf_bias'], odo.scale_factor_bias_process,
                              'odometer bias drift', 'odometer scale-factor bias S_b'))
         if quantization == 'exact':
-            var = S_o**2 / 12.0
+            var = pulse_phase_variance_m2(S_o)
             blocks.append(_Block(
                 ['odo_phase', 'odo_phase_prev'], None, 'odometer quantization noise',
                 'odometer pulse phase d_k', Phi=np.array([[0.0, 0.0], [1.0, 0.0]]),

@@ -76,6 +76,7 @@ __all__ = [
     'Stream',
     'compass_harmonics',
     'component_rng',
+    'pulse_phase_variance_m2',
 ]
 
 COMPONENTS = ('trajectory', 'gyro', 'odometer', 'gps', 'compass', 'gps_heading', 'blockage')
@@ -298,6 +299,13 @@ class GyroModel:
 
 
 # ------------------------------------------------------------------ odometer
+def pulse_phase_variance_m2(scale_m_per_pulse: float) -> float:
+    """Variance (m^2) of the pulse phase ``d_k`` (Eq. 3.22): the distance past the last
+    pulse when a count is taken, uniform on ``[0, S_o)`` for a pick-up anywhere between
+    trigger points (Section 3.4). Each interval's quantization error is ``d_k-1 - d_k``."""
+    return float(scale_m_per_pulse) ** 2 / 12.0
+
+
 @dataclass
 class OdometerModel:
     """Odometer pulses from a shaft with random initial phase (Eq. 3.21-3.33)."""
