@@ -18,7 +18,8 @@ def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | N
 
     ``events_executor``: spin with rclpy's ``EventsExecutor`` (``rclpy.experimental``,
     Jazzy), whose C++ event queue dispatches a message without rebuilding a wait set
-    (the latency-critical ``ekf_node``); otherwise rclpy's default executor.
+    (the latency-critical ``ekf_node``), where rclpy has it; otherwise rclpy's default
+    executor.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -28,10 +29,8 @@ def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | N
     code = 0
     try:
         node = make_node()
-        if events_executor:
-            from rclpy.experimental import EventsExecutor
-
-            executor = EventsExecutor()
+        executor = _events_executor() if events_executor else None
+        if executor is not None:
             executor.add_node(node)
             while rclpy.ok():         # its spin() busy-waits without dispatching here
                 executor.spin_once(timeout_sec=0.1)
@@ -50,6 +49,15 @@ def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | N
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _events_executor() -> object | None:
+    """rclpy's ``EventsExecutor``, or ``None`` where rclpy has none (before Jazzy)."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return None
+    return EventsExecutor()
 
 
 def requested_stop() -> bool:
