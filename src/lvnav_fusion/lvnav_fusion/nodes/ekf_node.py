@@ -25,11 +25,13 @@ per ready topic in turn, so under load a 10 Hz gyro backlog falls seconds behind
 fix stream. The node therefore merges its inputs in stamp order before the filter: a
 decoded input waits in a heap until no input kind can still deliver an earlier stamp
 (topics are FIFO, so kind ``k`` cannot before its next expected stamp, its last stamp
-plus 98 % of its measured period). Without a backlog nothing waits (the next fix is a
-period away); with one, the inputs are applied in stamp order. A kind silent for more
+plus 98 % of its measured period; a kind heard once has no period yet and holds nothing
+back). Without a backlog nothing waits (the next fix is a period away); with one, the
+inputs are applied in stamp order. A kind silent for more
 than ``input_merge_max_wait_s`` (sim) seconds (a GPS outage) stops holding the others
 back, and the inputs are flushed after ``input_flush_idle_s`` wall seconds without input.
 What is still late goes to the filter's own reorder window (``filter.reorder_window_s``).
+The node spins rclpy's ``EventsExecutor`` where rclpy has it (``node_runner.run_node``).
 
 Parameters: every configuration key by its dotted name, ``preset``, ``config_file``
 (as ``sim_node``), ``input_reliability`` (``reliable`` | ``best_effort``, default
