@@ -62,7 +62,8 @@ Measurements (``h(x)`` and ``H`` from :meth:`FilterModel.measure`):
   interval is ``d_k-1 - d_k`` (Section 3.4): ``h`` adds the state ``odo_phase`` (``d_k-1``)
   and R is the variance of one phase, ``S_o^2 / 12``; after the update the phase state
   becomes this count's ``d_k = h(x) + odo_phase - z`` (:meth:`FilterModel.phase_after_count`),
-  so consecutive intervals share it, as counted pulses do;
+  so consecutive intervals share it, as counted pulses do (the sensitivity analysis applies
+  the same substitution: ``sensitivity.Step.substitute``);
 - ``'speed'``: a wheel-odometry speed (``nav_msgs/Odometry`` twist), the odometer model
   divided by ``T`` with ``N = V T / S_o``: ``V - (S_b + K_S_b V) V / S_o``;
 - ``'compass'`` / ``'gps_heading'``: ``theta + theta_b`` (Eq. 5.29), residual wrapped;
@@ -84,6 +85,8 @@ Linearized filter for the sensitivity analysis::
     lin.Psi_f            # filter's assumed variance of one gyro sample (rad/s)^2
     lin.H_f['gps'][k]    # (m, n) measurement rows; also 'odometer', 'compass', 'gps_heading',
                          #        'map_cross_track', 'speed' (when that sensor is configured)
+    # with filter.odometer_quantization_model: phase, 'odo_phase' is in lin.names and the
+    # analysis substitutes it after each count (sensitivity.Step.substitute)
     lin.R_f['gps']       # (m, m) filter's measurement covariance (constant over k)
     lin.period_s         # the step T
 
@@ -655,10 +658,6 @@ def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearizati
     """The linearized filter about ``nominal`` (Eq. 2.49-2.53, 5.3-5.35), from the same
     :class:`FilterModel` the EKF runs. Steps of ``nominal.t``; ``dt`` must be > 0."""
     model = FilterModel.from_config(cfg)
-    if model.odometer_phase:
-        raise ValueError('filter.odometer_quantization_model: phase replaces a state after '
-                         'each count, which the linearized filter of Section 2.4 cannot '
-                         'express; the sensitivity analysis needs white (Eq. 5.28)')
     t = np.asarray(nominal.t, dtype=float)
     K = t.size
     if K < 2:

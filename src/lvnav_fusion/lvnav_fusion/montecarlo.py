@@ -149,7 +149,7 @@ def build_plan(preset: str, overrides: Mapping[str, Any] | None,
     """The linearized filter of the budget of ``preset`` (+ ``overrides``) and its gains."""
     from lvnav_fusion.filter_model import NominalTrajectory, linearize
     from lvnav_fusion.reference_system import ReferenceSystemError, land_vehicle_problem
-    from lvnav_fusion.sensitivity import _filter_gain
+    from lvnav_fusion.sensitivity import _filter_gain, _substitution
     from lvnav_sim.config import ConfigError, list_presets, load_config
     from lvnav_sim.trajectories import make_trajectory
 
@@ -183,6 +183,7 @@ def build_plan(preset: str, overrides: Mapping[str, Any] | None,
         if mask.any():
             Kk, Pf_plus = _filter_gain(Pf, st.H_f[mask], st.R_f[np.ix_(mask, mask)])
             gains.append((Kk, st.H_f[mask], mask))
+            _, _, Pf_plus = _substitution(st, mask, Kk, st.H_f[mask], Pf_plus)
         else:
             Pf_plus = Pf
             gains.append(None)
@@ -311,6 +312,10 @@ def linearized_run(plan: Plan, chunk, odometer: str = 'counted') -> np.ndarray:
             if hr[mask].any():
                 r[hr[mask]] = _wrap(r[hr[mask]])
             x = x + Kk @ r
+            sub = st.substitute                 # the pulse phase this count implies
+            if sub is not None and mask[sub[1]]:
+                col = int(np.count_nonzero(mask[:sub[1]]))
+                x[sub[0]] = Hm[col] @ x - (zk[col] - plan.hx[k, mask][col])
         for e in want.get(k, ()):
             out[e] = plan.xbar[k] + x
         if k >= last:

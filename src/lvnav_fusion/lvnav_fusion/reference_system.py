@@ -408,6 +408,9 @@ def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str = 'exact',
 
     steps: list[Step] = []
     prev: Step | None = None
+    # the filter's pulse phase (filter.odometer_quantization_model: phase), row 'odometer'
+    phase_substitute = ((lin.index['odo_phase'], MEASUREMENT_ROWS.index('odometer'))
+                        if 'odo_phase' in lin.index else None)
     kin_cache: dict[tuple[float, float], np.ndarray] = {}
     for k in range(K):
         th, V = float(heading[k]), float(speed[k])
@@ -506,7 +509,7 @@ def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str = 'exact',
             continue
         st = Step(Phi_r=Phi_r, Q_r=Q_r, H_r=H_r, R_r=R_r, C_r=C_r, Phi_f=Phi_f, Q_f=Q_f,
                   H_f=H_f, R_f=R_f, C_f=C_f, B=B, Gamma=Gamma, Psi=Psi, measured=measured,
-                  xi_u=xi_u, dz=dz_or_none)
+                  xi_u=xi_u, dz=dz_or_none, substitute=phase_substitute)
         steps.append(st)
         prev = st
 
@@ -520,6 +523,10 @@ def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str = 'exact',
             'independent per sample (RMS S_o/sqrt(6) per interval, correlated between '
             'intervals, telescoping over many).' if quantization == 'exact' else
             'white noise of RMS S_o/3 per interval (Table A.6, as the thesis).'),
+        'Filter odometer model: ' + (
+            'pulse phase carried as a state (filter.odometer_quantization_model: phase), '
+            'substituted after each count.' if phase_substitute else
+            'white quantization noise per interval (Eq. 5.28).'),
         'Gyro entries of Tables A.1-A.3 taken in rad/s; the filter P(0) is lvnav\'s choice '
         '(filter.initial.*); the reference processes start stationary.',
     ]

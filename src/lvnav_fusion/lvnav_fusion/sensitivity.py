@@ -105,6 +105,10 @@ class Step:
     measurement rows exist at this step (outages, different rates); ``None`` = all.
     Linearized-filter terms (Section 2.4), deterministic: ``xi_u`` = ``Xi_k xbar_r,k``
     (j,), ``dz`` = ``H_r,k xbar_r,k - H_f,k xbar_f,k`` (p,); ``None`` = zero.
+    ``substitute`` = ``(i, r)``: after an update in which row ``r`` is measured, the
+    filter replaces its state ``i`` by ``H_f[r] x_hat^+ - z_r`` (a delayed state: the
+    odometer pulse phase of ``filter.odometer_quantization_model: phase``, whose ``z_r =
+    h + d_k-1 - d_k``); ``None`` = no substitution. See :func:`_substitution`.
 
     Steps may share arrays (and whole ``Step`` objects) for time-invariant stretches;
     the step times live in :class:`SensitivityProblem` for that reason.
@@ -126,6 +130,7 @@ class Step:
     measured: np.ndarray | None = None
     xi_u: np.ndarray | None = None
     dz: np.ndarray | None = None
+    substitute: tuple[int, int] | None = None
 
 
 @dataclass
@@ -266,6 +271,10 @@ def _check(problem: SensitivityProblem) -> tuple[int, int, int, int]:
             raise SensitivityError(f'step {k}: xi_u has shape {np.shape(st.xi_u)}, expected ({j},)')
         if st.dz is not None and np.shape(st.dz) != (p,):
             raise SensitivityError(f'step {k}: dz has shape {np.shape(st.dz)}, expected ({p},)')
+        if st.substitute is not None and not (0 <= st.substitute[0] < m
+                                              and 0 <= st.substitute[1] < p):
+            raise SensitivityError(f'step {k}: substitute {st.substitute} is not a (filter '
+                                   f'state < {m}, measurement row < {p}) pair')
     return n, m, p, s
 
 
@@ -276,6 +285,32 @@ def _filter_gain(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarra
     I_KH = np.eye(P.shape[0]) - K @ H
     P_plus = I_KH @ P @ I_KH.T + K @ R @ K.T
     return K, 0.5 * (P_plus + P_plus.T)
+
+
+def _substitution(st: Step, mask: np.ndarray, K: np.ndarray, Hf: np.ndarray,
+                  Pf_plus: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The filter's update as ``x_hat^+ = IKH x_hat^- + K z``, with the state substitution
+    of ``st.substitute`` folded in: ``(K, IKH, P_f^+)``.
+
+    Without one, ``IKH = I - K H_f`` (Eq. 2.8). With ``(i, r)`` and row ``r`` measured,
+    state ``i`` becomes ``H_f[r] x_hat^+ - z_r``: with ``A`` the identity whose row ``i`` is
+    ``H_f[r]``, ``IKH = A (I - K H_f)``, ``K = A K - e_i u_r^T`` and ``P_f^+ = A P_f^+ A^T``.
+    The combined recursion (``B_c``, ``K_c`` of Eq. 2.23-2.24) takes them unchanged:
+    ``z = H_r x_r + v`` enters through ``K`` alone.
+    """
+    m = Hf.shape[1]
+    IKH = np.eye(m) - K @ Hf
+    sub = st.substitute
+    if sub is None or not mask[sub[1]]:
+        return K, IKH, Pf_plus
+    i, r = sub
+    col = int(np.count_nonzero(mask[:r]))          # row r among the measured rows
+    A = np.eye(m)
+    A[i] = Hf[col]
+    K_sub = A @ K
+    K_sub[i, col] -= 1.0
+    P = A @ Pf_plus @ A.T
+    return K_sub, A @ IKH, 0.5 * (P + P.T)
 
 
 def _live_states(problem: SensitivityProblem) -> np.ndarray:
@@ -314,7 +349,7 @@ def _pruned(problem: SensitivityProblem) -> SensitivityProblem:
                 Phi_r=st.Phi_r[ix], Q_r=st.Q_r[:, keep][:, :, keep], H_r=st.H_r[:, keep],
                 R_r=st.R_r, C_r=st.C_r[:, keep], Phi_f=st.Phi_f, Q_f=st.Q_f, H_f=st.H_f,
                 R_f=st.R_f, C_f=st.C_f, B=st.B, Gamma=st.Gamma[:, keep], Psi=st.Psi,
-                measured=st.measured, xi_u=st.xi_u, dz=st.dz)
+                measured=st.measured, xi_u=st.xi_u, dz=st.dz, substitute=st.substitute)
         steps.append(memo[id(st)])
     return SensitivityProblem(
         sources=problem.sources, P_r0=problem.P_r0[:, keep][:, :, keep],
@@ -471,7 +506,6 @@ def run(problem: SensitivityProblem) -> BudgetResult:
                  or (st.dz is not None and np.any(st.dz)) for st in {id(x): x for x in
                                                                      problem.steps}.values())
     I_N = np.eye(N)
-    I_m = np.eye(m)
     Ab = np.zeros((S, Nb, Nb))
     Gb = np.zeros((S, s, Nb))
     for k, st in enumerate(problem.steps):
@@ -485,8 +519,8 @@ def run(problem: SensitivityProblem) -> BudgetResult:
         if meas is not None:
             Hf, Hr, Rf, Rm, H_i = meas
             K, Pf_plus = _filter_gain(Pf, Hf, Rf)
+            K, IKH, Pf_plus = _substitution(st, mask, K, Hf, Pf_plus)
             FK = Phi_f @ K
-            IKH = I_m - K @ Hf
             CfK = Cf @ K
             Ab[:, b:, :b] = BG_i + np.matmul(FK, H_i)
             Ab[:, b:, b:] = Phi_f @ IKH
@@ -494,7 +528,7 @@ def run(problem: SensitivityProblem) -> BudgetResult:
             Gb[:, :, b:] = -(Cf @ IKH)
             Bc = I_N.copy()
             Bc[n:, :n] = K @ Hr
-            Bc[n:, n:] -= K @ Hf
+            Bc[n:, n:] = IKH
             A, G = Phi_c @ Bc, Cc @ Bc
         else:
             Ab[:, b:, :b] = BG_i
@@ -505,7 +539,7 @@ def run(problem: SensitivityProblem) -> BudgetResult:
         # Mean (Eq. 2.74-2.75): deterministic, zero unless the linearized terms act.
         if forced:
             if K is not None:
-                mean[n:] += K @ (Hr @ mean[:n] - Hf @ mean[n:])
+                mean[n:] = IKH @ mean[n:] + K @ (Hr @ mean[:n])
                 if st.dz is not None:
                     mean[n:] += K @ st.dz[mask]     # Lambda_r xbar_r - Lambda_f xbar_f
             e_mean = Cc @ mean
@@ -572,6 +606,7 @@ def run_naive(problem: SensitivityProblem) -> np.ndarray:
                     R_r=only(st.R_r, 'R'), C_r=st.C_r, Phi_f=st.Phi_f, Q_f=st.Q_f,
                     H_f=st.H_f, R_f=st.R_f, C_f=st.C_f, B=st.B, Gamma=st.Gamma,
                     Psi=only(st.Psi, 'Psi'), measured=st.measured,
+                    substitute=st.substitute,
                 )
             steps.append(memo[id(st)])
         single = SensitivityProblem(
@@ -605,9 +640,10 @@ def extended_second_moment(problem: SensitivityProblem) -> np.ndarray:
         if mask.any():
             Hf, Hr = st.H_f[mask], st.H_r[mask]
             K, Pf = _filter_gain(Pf, Hf, st.R_f[np.ix_(mask, mask)])
+            K, IKH, Pf = _substitution(st, mask, K, Hf, Pf)
             Bc = np.eye(N)
             Bc[n:, :n] = K @ Hr
-            Bc[n:, n:] -= K @ Hf
+            Bc[n:, n:] = IKH
             Kc = np.vstack([np.zeros((n, K.shape[1])), K])
             Rr = st.R_r.sum(axis=0)[np.ix_(mask, mask)] if idx['R'].size else 0.0
             # Lambda_r xbar_r - Lambda_f xbar_f (Eq. 2.70-2.71) as one vector.

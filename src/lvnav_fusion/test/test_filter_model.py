@@ -279,7 +279,10 @@ def test_phase_after_count_is_the_phase_the_count_implies():
     assert row @ x + offset == pytest.approx(h[0] - z)    # z = h - d_k  =>  d_k = h - z
 
 
-def test_linearize_refuses_the_phase_model_it_cannot_express():
+def test_linearize_carries_the_pulse_phase_of_the_phase_model():
     cfg = load_config('sa-on', overrides={'filter.odometer_quantization_model': 'phase'})
-    with pytest.raises(ValueError, match='sensitivity analysis needs white'):
-        linearize(NominalTrajectory.straight(10.0, 0.5, 10.0), cfg)
+    lin = linearize(NominalTrajectory.straight(10.0, 0.5, 10.0), cfg)
+    i = lin.index['odo_phase']
+    assert lin.H_f['odometer'][3][0, i] == 1.0             # + d_k-1
+    assert lin.R_f['odometer'][0, 0] == pytest.approx(0.2**2 / 12.0)
+    assert lin.Phi_f[0][i, i] == 1.0 and lin.Q_f[0][i, i] == 0.0

@@ -67,6 +67,20 @@ def test_linearized_and_ekf_errors_nearly_coincide_on_the_same_run():
     assert abs(lin[i] - ekf[i]) < 0.1 * max(abs(lin[i]), 1.0)
 
 
+def test_with_the_phase_model_linearized_and_ekf_substitute_the_same_pulse_phase():
+    # Both carry the odometer phase and substitute it after each count (the budget's
+    # Step.substitute, FusionCore's NavigationEKF.substitute); without the substitution
+    # the linearized run's along-track error differs by ~4 m and its speed by 0.05 m/s.
+    over = {'run.duration_s': 300.0, 'gps.outages': [],
+            'filter.odometer_quantization_model': 'phase'}
+    errs = mc.run_seeds('sa-off', [3], [300.0], over)
+    lin, ekf = errs['linearized'][0, 0], errs['ekf'][0, 0]
+    plan = mc.build_plan('sa-off', over, [300.0])
+    a, v = plan.outputs.index('along_track'), plan.outputs.index('speed')
+    assert abs(lin[a] - ekf[a]) < 0.1 * max(abs(ekf[a]), 1.0)
+    assert abs(lin[v] - ekf[v]) < 0.25 * max(abs(ekf[v]), 0.01)
+
+
 def test_unknown_preset_is_refused_by_name():
     with pytest.raises(mc.MonteCarloError, match="unknown preset 'nope'"):
         mc.compare('nope', 10)

@@ -75,6 +75,23 @@ def test_thesis_white_quantization_option_replaces_the_phase_states():
             > 3 * a_exact['odometer quantization noise']['mean_square'])
 
 
+def test_phase_filter_budget_sums_and_beats_the_white_filter_on_speed():
+    # the reference counts pulses (exact quantization); the filter that carries the phase
+    # is the better match, so its speed error is smaller; cross-track does not change
+    short = {'run.duration_s': 600.0, 'gps.outages': [[400.0, 600.0]]}
+    white = compute('sa-off', short)
+    phase = compute('sa-off', {**short, 'filter.odometer_quantization_model': 'phase'})
+    res = phase.result
+    np.testing.assert_allclose(res.contributions.sum(axis=1), res.total, rtol=1e-9,
+                               atol=1e-300)
+    s_white = snapshot(white, 399.5)['states']
+    s_phase = snapshot(phase, 399.5)['states']
+    assert s_phase['speed']['rms'] < 0.9 * s_white['speed']['rms']
+    assert s_phase['cross_track']['rms'] == pytest.approx(s_white['cross_track']['rms'],
+                                                          rel=1e-3)
+    assert any('pulse phase carried as a state' in n for n in phase.system.notes)
+
+
 def test_batched_equals_naive_for_a_land_vehicle_system():
     b = compute('dgps', {'run.duration_s': 60.0, 'gps.outages': [[40.0, 60.0]]})
     np.testing.assert_allclose(b.result.contributions, run_naive(b.system.problem),

@@ -144,3 +144,50 @@ def test_time_outside_the_run_is_rejected():
     res = run(_problem())
     with pytest.raises(SensitivityError, match=r'outside the analysed span \[0.0, 29.5\] s'):
         res.step_at(100.0)
+
+
+def _pulse_phase_problem(substitute=True, steps=40, T=0.5, var=0.2**2 / 12):
+    """Speed (random walk) seen through counted pulses: z = V T + d_k-1 - d_k with the
+    phase d_k drawn afresh each step (reference states V, d_k, d_k-1). The filter carries
+    V and the phase d_k-1, substituted after each count (or, without the substitution,
+    takes the quantization as white with the matched variance 2 var)."""
+    q_v = 0.01
+    Phi_r = np.array([[1.0, 0, 0], [0, 0, 0], [0, 1.0, 0]])    # d_k-1 <- d_k, fresh d_k
+    Q_r = np.array([np.diag([q_v, 0, 0]), np.diag([0, var, 0])])
+    H_r = np.array([[T, -1.0, 1.0]])
+    C_r = np.array([[1.0, 0, 0], [0, 1.0, 0]])                 # speed, this count's phase
+    if substitute:
+        Phi_f, Q_f = np.eye(2), np.diag([q_v, 0.0])
+        H_f, R_f, C_f, P_f0 = (np.array([[T, 1.0]]), np.array([[var]]),
+                               np.eye(2), np.diag([1.0, var]))
+    else:
+        Phi_f, Q_f = np.eye(1), np.array([[q_v]])
+        H_f, R_f, C_f, P_f0 = (np.array([[T]]), np.array([[2 * var]]),
+                               np.array([[1.0], [0.0]]), np.array([[1.0]]))
+    m = Phi_f.shape[0]
+    st = Step(Phi_r=Phi_r, Q_r=Q_r, H_r=H_r, R_r=np.zeros((0, 1, 1)), C_r=C_r,
+              Phi_f=Phi_f, Q_f=Q_f, H_f=H_f, R_f=R_f, C_f=C_f, B=np.zeros((m, 1)),
+              Gamma=np.zeros((1, 3)), Psi=np.zeros((0, 1, 1)),
+              substitute=(1, 0) if substitute else None)
+    sources = [ErrorSource('V(0)', 'P0', 'P0'), ErrorSource('phases(0)', 'P0', 'P0'),
+               ErrorSource('speed walk', 'Q', 'Q'), ErrorSource('quantization', 'Q', 'Q')]
+    P_r0 = np.array([np.diag([1.0, 0, 0]), np.diag([0, var, var])])
+    return SensitivityProblem(sources=sources, P_r0=P_r0, P_f0=P_f0, steps=[st] * steps,
+                              times=np.arange(steps) * T, output_names=['V', 'd_k'])
+
+
+def test_pulse_phase_substitution_makes_the_matched_filter_predict_its_own_error():
+    # After each count the filter's phase state is its estimate of this count's d_k.
+    res = run(_pulse_phase_problem())
+    np.testing.assert_allclose(res.total, res.filter_mean_square, rtol=1e-9)
+    np.testing.assert_allclose(res.contributions.sum(axis=1), res.total, rtol=1e-9)
+    np.testing.assert_allclose(extended_second_moment(_pulse_phase_problem()), res.total,
+                               rtol=1e-9)
+    np.testing.assert_allclose(run_naive(_pulse_phase_problem()), res.contributions,
+                               rtol=1e-9, atol=1e-15)
+
+
+def test_white_quantization_model_of_counted_pulses_does_not_predict_its_own_error():
+    res = run(_pulse_phase_problem(substitute=False))
+    speed_true, speed_own = res.total[-1, 0], res.filter_mean_square[-1, 0]
+    assert speed_true < 0.9 * speed_own          # pessimistic, as the EKF's odometer NIS
