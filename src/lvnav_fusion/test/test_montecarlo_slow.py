@@ -23,6 +23,9 @@ Known deviations, each with its own test and the reason (docs/validation.md, sec
   pulses N, whose quantization error is the innovation's own noise; with the smoothed
   pulse rate of earlier intervals as N (``fusion.PULSE_RATE_WEIGHT``) the mean is within
   a standard error and the cell passes: a test below keeps it so.
+- with the phase-model filter (`filter.odometer_quantization_model: phase`) the budget,
+  the linearized filter and the EKF carry the pulse phase; every cell passes but speed
+  at the end of the outage (the same sawtooth deviation).
 Run time: 5.7 CPU-minutes, 10 min wall with 2 processes on the shared, loaded 2-core
 machine (the EKF, about 1.7 s a run, dominates; the simulator and the linearized filter
 take 0.02 and 0.05 s).
@@ -86,3 +89,21 @@ def test_speed_at_constant_10_m_s_is_better_than_the_budgets_quantization_model(
 
 def test_speed_matches_the_budget_once_quantization_is_removed_from_both(unquantized):
     assert not _failures(_cells(unquantized, 'linearized', (*STATES, 'speed')))
+
+
+@pytest.fixture(scope='module', params=['sa-off', 'dgps'])
+def phase_filter(request):
+    return mc.compare(request.param, RUNS, at=TIMES, processes=2,
+                      overrides={'filter.odometer_quantization_model': 'phase'})
+
+
+def test_phase_filter_matches_its_budget_but_speed_at_the_outage_end(phase_filter):
+    # The budget, the linearized filter and the EKF all carry the pulse phase
+    # (sensitivity.Step.substitute): everything agrees, speed at steady state too; speed
+    # at 1500 s keeps the sawtooth deviation of the test above.
+    for filt in mc.FILTERS:
+        cells = [c for c in _cells(phase_filter, filt, (*STATES, 'speed'))
+                 if not (c['state'] == 'speed' and c['time_s'] == 1500.0)]
+        assert len(cells) == 11 and not _failures(cells), filt
+        (end,) = [c for c in _cells(phase_filter, filt, ('speed',)) if c['time_s'] == 1500.0]
+        assert end['sample_rms'] < end['interval'][0], end
