@@ -17,8 +17,11 @@
   odometer count (the gyro sample completes them: four inputs applied, then published).
   ``ekf_node_callback_p50/p99``: the node's own figures from ``/diagnostics`` (callback
   entry of the last input -> estimate published; the filter work without DDS). The node
-  and the probe spin rclpy's ``EventsExecutor``. Needs the ROS environment (``make
-  bench`` runs inside the network namespace); skipped with a note otherwise.
+  and the probe spin rclpy's ``EventsExecutor``. ``latency_floor_relay_p50/p99``: the same
+  probe against ``bench/latency_relay.py``, a node that answers each gyro sample with a
+  fixed Odometry (no filter): the floor of DDS, rclpy and the executors on this machine.
+  Needs the ROS environment (``make bench`` runs inside the network namespace); skipped
+  with a note otherwise.
 
     python bench/bench_ekf.py      (or make bench)
 """
@@ -82,7 +85,18 @@ def _offline_hour() -> tuple[float, int]:
     return time.perf_counter() - t0, len(records)
 
 
-def _node_latency(duration_s: float = 20.0) -> dict[str, float] | None:
+def _relay_process():
+    """``bench/latency_relay.py`` in its own process (the latency baseline)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = open(LOG_PATH.with_suffix('.relay.log'), 'wb') if LOG_PATH else subprocess.DEVNULL  # noqa: SIM115
+    return subprocess.Popen([sys.executable, str(Path(__file__).with_name('latency_relay.py'))],
+                            stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def _node_latency(duration_s: float = 20.0, relay: bool = False) -> dict[str, float] | None:
     try:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -129,13 +143,14 @@ def _node_latency(duration_s: float = 20.0) -> dict[str, float] | None:
 
     node.create_subscription(Odometry, '/lvnav/fusion/odometry', got, 1000)
     node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics, 10)
-    proc = launch('lvnav_fusion', 'ekf_node', ros_args=['-p', 'compass.enabled:=true'],
-                  log_path=LOG_PATH)
+    proc = (_relay_process() if relay else
+            launch('lvnav_fusion', 'ekf_node', ros_args=['-p', 'compass.enabled:=true'],
+                   log_path=LOG_PATH))
     try:
         spin = lambda: ex.spin_once(timeout_sec=0.001)  # noqa: E731
         if not wait_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
                           30.0, spin=spin):
-            SKIPPED.append('ekf_node did not subscribe within 30 s')
+            SKIPPED.append(f"{'relay' if relay else 'ekf_node'} did not subscribe within 30 s")
             return None
         start = time.monotonic()
         k = 0
@@ -218,11 +233,22 @@ def run() -> dict[str, dict]:
                                   'ratio': None,
                                   'what': 'one 11x11 triple product now: the machine load '
                                           'behind the numbers above'}
+    floor = _node_latency(relay=True)
     lat = _node_latency()
+    if floor is not None:
+        out['latency_floor_relay_p50'] = {
+            'value': floor['p50'], 'unit': 'ms', 'baseline': None, 'ratio': None,
+            'what': 'the same probe against bench/latency_relay.py (answers, no filter)'}
+        out['latency_floor_relay_p99'] = {
+            'value': floor['p99'], 'unit': 'ms', 'baseline': None, 'ratio': None,
+            'what': 'p99 of the same: two DDS hops, rclpy and the executors here'}
     if lat is not None:
+        base50 = floor['p50'] if floor else None
         out['ekf_node_latency_p50'] = {
-            'value': lat['p50'], 'unit': 'ms', 'baseline': None, 'ratio': None,
-            'what': f"gyro 50 Hz publish -> estimate received ({lat['n']:.0f} samples)"}
+            'value': lat['p50'], 'unit': 'ms', 'baseline': base50,
+            'ratio': lat['p50'] / base50 if base50 else None,
+            'what': f"gyro 50 Hz publish -> estimate received ({lat['n']:.0f} samples); "
+                    'baseline = the relay'}
         out['ekf_node_latency_p99'] = {
             'value': lat['p99'], 'unit': 'ms', 'baseline': 2.0, 'ratio': lat['p99'] / 2.0,
             'what': 'p99 of the same; baseline = the 2 ms aim'}
