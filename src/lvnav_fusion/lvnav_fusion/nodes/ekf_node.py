@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 import sys
 import time
 from collections import deque
@@ -216,7 +217,7 @@ class EkfNode(Node):
         est = self.core.estimate()
         if est is None:
             return
-        if not (np.all(np.isfinite(est.x)) and np.all(np.isfinite(est.P))):
+        if not math.isfinite(float(est.x.sum()) + float(est.P.sum())):   # any NaN or inf
             self.get_logger().error('filter state is not finite: resetting')
             self.core.reset()
             return
