@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosReliability
@@ -43,7 +43,7 @@ from rosgraph_msgs.msg import Clock
 
 from lvnav_sim import bagio
 from lvnav_sim.bag_record import message_class, split_ros_args
-from lvnav_sim.node_runner import requested_stop
+from lvnav_sim.node_runner import run_node
 
 PUBLISHER_DEPTH = 1000
 DEFAULT_CLOCK_HZ = 40.0
@@ -297,39 +297,26 @@ class BagPlay(Node):
         self.clock_pub.publish(msg)
 
 
+def _play(node: BagPlay) -> int:
+    """Play the bag (idle without one); 1 if it cannot be opened."""
+    if not node.bag_path:
+        node.get_logger().info('no bag given (bag_play BAG, or -p bag:=PATH); idle')
+        node.spinner.spin()
+        return 0
+    if not node.open_bag():
+        return 1
+    if node.wait_s > 0:
+        node.wait_for_subscribers()
+    node.play()
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run lvnav_sim bag_play``."""
     argv = sys.argv if argv is None else argv
     own, ros = split_ros_args(argv)
-    rclpy.init(args=[argv[0], *ros])
-    args = parse_args(own)
-    node = None
-    code = 0
-    try:
-        node = BagPlay(args)
-        if not node.bag_path:
-            node.get_logger().info('no bag given (bag_play BAG, or -p bag:=PATH); idle')
-            node.spinner.spin()
-        elif node.open_bag():
-            if node.wait_s > 0:
-                node.wait_for_subscribers()
-            node.play()
-        else:
-            code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (bagio.BagError, FileNotFoundError, ValueError) as exc:
-        print(f'bag_play: {exc}', file=sys.stderr)
-        code = 1
-    except Exception:
-        if not requested_stop():  # SIGINT during construction: a requested stop
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
-
+    return run_node(lambda: BagPlay(parse_args(own)), 'bag_play', [argv[0], *ros], run=_play,
+                    failures=(bagio.BagError, FileNotFoundError, ValueError))
 
 if __name__ == '__main__':
     sys.exit(main())

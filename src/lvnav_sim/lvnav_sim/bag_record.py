@@ -31,10 +31,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -52,7 +50,7 @@ from rosbags.interfaces import (
 )
 
 from lvnav_sim import bagio
-from lvnav_sim.node_runner import requested_stop
+from lvnav_sim.node_runner import run_node
 
 # docs/contracts.md: the topics of lvnav and their types. Selected ones are subscribed at
 # start, before any publisher exists, so that the first messages of a node started
@@ -337,6 +335,11 @@ class BagRecord(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
 
+    def destroy_node(self) -> None:
+        """Finalize the bag, then leave the graph."""
+        self.close()
+        super().destroy_node()
+
     def close(self) -> None:
         """Finalize the bag (summary, index, metadata.yaml)."""
         if self.bag is None:
@@ -352,27 +355,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run lvnav_sim bag_record``."""
     argv = sys.argv if argv is None else argv
     own, ros = split_ros_args(argv)
-    rclpy.init(args=[argv[0], *ros])
-    args = parse_args(own)
-    node = None
-    try:
-        node = BagRecord(args)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except bagio.BagError as exc:
-        print(f'bag_record: {exc}', file=sys.stderr)
-        return 1
-    except Exception:
-        if not requested_stop():  # SIGINT during construction: a requested stop
-            raise
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(lambda: BagRecord(parse_args(own)), 'bag_record', [argv[0], *ros],
+                    failures=(bagio.BagError,))
 
 if __name__ == '__main__':
     sys.exit(main())

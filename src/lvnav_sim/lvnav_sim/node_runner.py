@@ -1,20 +1,25 @@
-"""One ``main()`` for lvnav nodes that simply spin: construct, spin, stop cleanly.
+"""One ``main()`` for every lvnav node: construct, spin (or run), stop cleanly.
 
 Exit status: 0 on SIGINT/SIGTERM (also while the node is still being constructed: rclpy's
 handler then shuts the context down and the next rcl call fails, which is a requested
-stop), 2 when construction raises one of ``config_errors`` (the message is printed).
+stop), 2 when one of ``config_errors`` is raised, 1 for one of ``failures`` (the message
+is printed either way), else what the node's own ``run`` returns.
 """
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 
-def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | None = None,
+def run_node(make_node: Callable[[], Any], name: str, args: Sequence[str] | None = None,
              config_errors: tuple[type[BaseException], ...] = (),
-             events_executor: bool = False) -> int:
-    """``rclpy.init``, build the node with ``make_node()``, spin until shutdown.
+             events_executor: bool = False, run: Callable[[Any], int | None] | None = None,
+             failures: tuple[type[BaseException], ...] = ()) -> int:
+    """``rclpy.init(args)``, build the node with ``make_node()``, spin until shutdown (or
+    ``run(node)``, whose return value is the exit status, ``None`` = 0), then destroy the
+    node and shut down.
 
     ``events_executor``: spin with rclpy's ``EventsExecutor`` (``rclpy.experimental``,
     Jazzy), whose C++ event queue dispatches a message without rebuilding a wait set
@@ -29,18 +34,18 @@ def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | N
     code = 0
     try:
         node = make_node()
-        executor = _events_executor() if events_executor else None
-        if executor is not None:
-            executor.add_node(node)
-            while rclpy.ok():         # its spin() busy-waits without dispatching here
-                executor.spin_once(timeout_sec=0.1)
+        if run is not None:
+            code = run(node) or 0
         else:
-            rclpy.spin(node)
+            _spin(node, events_executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
     except config_errors as exc:
         print(f'{name}: configuration error: {exc}', file=sys.stderr, flush=True)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except failures as exc:
+        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        code = 1
     except Exception:
         if not requested_stop():
             raise
@@ -49,6 +54,18 @@ def run_node(make_node: Callable[[], object], name: str, args: Sequence[str] | N
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _spin(node: Any, events_executor: bool) -> None:
+    import rclpy
+
+    executor = _events_executor() if events_executor else None
+    if executor is None:
+        rclpy.spin(node)
+        return
+    executor.add_node(node)
+    while rclpy.ok():         # its spin() busy-waits without dispatching here
+        executor.spin_once(timeout_sec=0.1)
 
 
 def _events_executor() -> object | None:

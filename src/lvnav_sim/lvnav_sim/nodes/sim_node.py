@@ -37,13 +37,12 @@ from collections import deque
 import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from lvnav_sim.config import ConfigError, load_config, schema
-from lvnav_sim.node_runner import requested_stop
+from lvnav_sim.node_runner import run_node
 from lvnav_sim.ros_adapters import TOPICS, encode_chunk, encode_clock, merge_time_order
 from lvnav_sim.simulation import Simulator
 from lvnav_sim.trajectories import TrajectoryError
@@ -235,34 +234,21 @@ class SimNode(Node):
         self.diag_pub.publish(msg)
 
 
+def _run_to_end(node: SimNode) -> None:
+    """Spin until the run is published, then let the last messages leave."""
+    while rclpy.ok() and not node.finished:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    if node.finished:
+        end = time.monotonic() + 0.5
+        while rclpy.ok() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+
 def main(args=None) -> int:
     """Run the node; exit status 0 at the end of the run or on SIGINT/SIGTERM, 2 on a bad
     configuration."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = SimNode()
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        if node.finished:  # let the last messages leave before going away
-            end = time.monotonic() + 0.5
-            while rclpy.ok() and time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.05)
-    except (ConfigError, TrajectoryError) as exc:
-        print(f'sim_node: configuration error: {exc}', file=sys.stderr, flush=True)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if not requested_stop():  # SIGINT during construction: a requested stop
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
-
+    return run_node(SimNode, 'sim_node', args, config_errors=(ConfigError, TrajectoryError),
+                    run=_run_to_end)
 
 if __name__ == '__main__':
     sys.exit(main())
