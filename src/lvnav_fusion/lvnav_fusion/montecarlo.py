@@ -52,6 +52,8 @@ from typing import Any
 
 import numpy as np
 
+from lvnav_fusion.sensitivity import substituted
+
 __all__ = [
     'EKF_STARTS',
     'FALSE_ALARM',
@@ -312,10 +314,10 @@ def linearized_run(plan: Plan, chunk, odometer: str = 'counted') -> np.ndarray:
             if hr[mask].any():
                 r[hr[mask]] = _wrap(r[hr[mask]])
             x = x + Kk @ r
-            sub = st.substitute                 # the pulse phase this count implies
-            if sub is not None and mask[sub[1]]:
-                col = int(np.count_nonzero(mask[:sub[1]]))
-                x[sub[0]] = Hm[col] @ x - (zk[col] - plan.hx[k, mask][col])
+            where = substituted(st, mask)       # the pulse phase this count implies
+            if where is not None:
+                i, col = where
+                x[i] = Hm[col] @ x - (zk[col] - plan.hx[k, mask][col])
         for e in want.get(k, ()):
             out[e] = plan.xbar[k] + x
         if k >= last:

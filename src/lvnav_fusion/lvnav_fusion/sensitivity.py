@@ -63,6 +63,7 @@ __all__ = [
     'run',
     'run_naive',
     'split_terms',
+    'substituted',
 ]
 
 #: The four places an error source can sit (Section 2.2 and Eq. 2.14).
@@ -287,6 +288,15 @@ def _filter_gain(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarra
     return K, 0.5 * (P_plus + P_plus.T)
 
 
+def substituted(st: Step, mask: np.ndarray) -> tuple[int, int] | None:
+    """``(i, c)`` when this step's update substitutes filter state ``i`` from its measured
+    row at position ``c`` among the measured rows (``Step.substitute``), else ``None``."""
+    sub = st.substitute
+    if sub is None or not mask[sub[1]]:
+        return None
+    return sub[0], int(np.count_nonzero(mask[:sub[1]]))
+
+
 def _substitution(st: Step, mask: np.ndarray, K: np.ndarray, Hf: np.ndarray,
                   Pf_plus: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The filter's update as ``x_hat^+ = IKH x_hat^- + K z``, with the state substitution
@@ -300,11 +310,10 @@ def _substitution(st: Step, mask: np.ndarray, K: np.ndarray, Hf: np.ndarray,
     """
     m = Hf.shape[1]
     IKH = np.eye(m) - K @ Hf
-    sub = st.substitute
-    if sub is None or not mask[sub[1]]:
+    where = substituted(st, mask)
+    if where is None:
         return K, IKH, Pf_plus
-    i, r = sub
-    col = int(np.count_nonzero(mask[:r]))          # row r among the measured rows
+    i, col = where
     A = np.eye(m)
     A[i] = Hf[col]
     K_sub = A @ K
