@@ -63,6 +63,18 @@ def _parse_scale(items: list[str] | None) -> dict[str, float]:
     return out
 
 
+def write_json_and_table(json_path: str, text: str, table: str) -> None:
+    """The JSON to ``json_path`` (``-``: stdout) and the Markdown table to the other
+    stream (stdout, or stderr when the JSON goes to stdout)."""
+    if json_path == '-':
+        sys.stdout.write(text + '\n')
+        sys.stderr.write(table)
+    else:
+        with open(json_path, 'w', encoding='utf-8') as f:
+            f.write(text + '\n')
+        sys.stdout.write(table)
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the command; returns the exit code (2 on a bad request, with the reason)."""
     try:
@@ -75,13 +87,7 @@ def main(args: argparse.Namespace) -> int:
         snap = snapshot(budget, at=args.at, scale=scale)
         text = json.dumps(snap, indent=2)
         table = to_markdown(snap)
-        if args.json == '-':
-            sys.stdout.write(text + '\n')
-            sys.stderr.write(table)
-        else:
-            with open(args.json, 'w', encoding='utf-8') as f:
-                f.write(text + '\n')
-            sys.stdout.write(table)
+        write_json_and_table(args.json, text, table)
         if args.csv:
             with open(args.csv, 'w', encoding='utf-8') as f:
                 f.write(to_csv(budget, scale))

@@ -19,7 +19,7 @@ import argparse
 import json
 import sys
 
-from lvnav_fusion.budget_cli import _parse_set
+from lvnav_fusion.budget_cli import _parse_set, write_json_and_table
 from lvnav_fusion.montecarlo import (
     EKF_STARTS,
     FALSE_ALARM,
@@ -48,13 +48,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     text = json.dumps(result, indent=2)
     table = to_markdown(result)
-    if args.json == '-':
-        sys.stdout.write(text + '\n')
-        sys.stderr.write(table)
-    else:
-        with open(args.json, 'w', encoding='utf-8') as f:
-            f.write(text + '\n')
-        sys.stdout.write(table)
+    write_json_and_table(args.json, text, table)
     return 0
 
 
