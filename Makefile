@@ -8,7 +8,7 @@ VENV_STAMP := $(VENV)/.lvnav-deps
 BUILD_STAMP := ros_ws/install/.lvnav-build
 ENV := source tools/ros_env.sh &&
 PKG_META := $(wildcard src/*/package.xml src/*/setup.py src/*/setup.cfg src/*/resource/*)
-PKG_DATA := $(wildcard src/*/*/config/*.yaml src/*/*/config/presets/*.yaml)
+PKG_DATA := $(wildcard src/*/*/config/*.yaml src/*/*/config/presets/*.yaml src/*/maps/*)
 SCENARIO ?= default
 PYTEST_ARGS ?=
 

@@ -19,10 +19,10 @@ import numpy as np
 from lvnav_mapmatch.hmm import hmm_match
 from lvnav_mapmatch.matcher import CostMatcher, MatcherParams
 from lvnav_mapmatch.synthetic import drive_route, noisy_estimates
+from lvnav_sim.resources import map_path
 from lvnav_sim.roadmap import load_roadmap, random_route
-from lvnav_sim.testing import shared_data
 
-SF = shared_data('maps', 'sf_downtown_drive_2017.osm.bz2')
+SF = map_path('sf_downtown_drive_2017.osm.bz2')
 N_CANDIDATES = 100
 REPEATS = 3
 

@@ -25,7 +25,6 @@ from lvnav_sim.simulation import Simulator
 
 HOUR_S = 3600.0
 AIM = 500.0
-MAP = Path(__file__).resolve().parents[1].parent / 'shared/data/maps/west_oakland.osm.bz2'
 ALL_SENSORS = {'run.duration_s': HOUR_S, 'compass.enabled': True, 'gps_heading.enabled': True}
 
 
@@ -60,14 +59,12 @@ def run() -> dict[str, dict]:
     out['sim_hour_core_only'] = {
         'value': HOUR_S / wall, 'unit': 'x real time', 'baseline': None, 'ratio': None,
         'what': '1 h of all sensors + truth simulated (columnar arrays, no encoding or bag)'}
-    if MAP.is_file():
-        route = load_config(preset='default', overrides={**ALL_SENSORS,
-                                                         'trajectory.map_file': str(MAP)})
-        wall, n = _to_bag(route)
-        out['sim_hour_to_bag_route'] = {
-            'value': HOUR_S / wall, 'unit': 'x real time', 'baseline': AIM,
-            'ratio': HOUR_S / wall / AIM,
-            'what': f'1 h route following on West Oakland ({n} msgs) into an MCAP bag'}
+    route = load_config(preset='default', overrides=ALL_SENSORS)  # West Oakland roads
+    wall, n = _to_bag(route)
+    out['sim_hour_to_bag_route'] = {
+        'value': HOUR_S / wall, 'unit': 'x real time', 'baseline': AIM,
+        'ratio': HOUR_S / wall / AIM,
+        'what': f'1 h route following on West Oakland ({n} msgs) into an MCAP bag'}
     return out
 
 

@@ -1,7 +1,7 @@
 """bag_play as a real process: what arrives on the topics is what the bag file holds.
 
 The main subject is a real third-party bag (a Clearpath Husky drive, converted from
-ROS 1 by rosbags-convert; /work/shared/data/bags/README.md), replayed over DDS and
+ROS 1 by rosbags-convert; data/README.md), replayed over DDS and
 compared with what ``lvnav_sim.bagio`` reads from the file.
 """
 
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from lvnav_sim import bagio
-from lvnav_sim.testing import launch, shared_data, stop, wait_until
+from lvnav_sim.testing import launch, repo_data, stop, wait_until
 
 pytestmark = pytest.mark.ros
 
-BAGS = shared_data('bags')
+BAGS = repo_data('bags')
 HUSKY = BAGS / 'husky_gps_imu_odom'
 HUSKY_TYPES = {'/imu/data': 'sensor_msgs/msg/Imu',
                '/husky_velocity_controller/odom': 'nav_msgs/msg/Odometry',

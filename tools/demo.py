@@ -23,6 +23,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lvnav_sim.config import load_config
+from lvnav_sim.resources import resolve_path
 from lvnav_sim.testing import launch, require_loopback_env, stop, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -168,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
 
     cfg = load_config(args.scenario, parse_set_arguments(args.set))
     if cfg['trajectory.map_file']:  # the nodes get an absolute path
-        map_path = Path(cfg['trajectory.map_file']).resolve()
+        map_path = resolve_path(cfg['trajectory.map_file']).resolve()
         cfg = cfg.replace(**{'trajectory.map_file': str(map_path)})
     out = Path(args.out)
     if out.exists():

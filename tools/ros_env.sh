@@ -1,8 +1,8 @@
 # shellcheck shell=bash
 # The one place that sets up the ROS environment for lvnav: every make target, test,
-# the demo and CI source this file. It keeps DDS traffic on loopback (see
-# ../shared/NOTES-ros-from-pypi.md): discovery limited to localhost and a Fast DDS
-# profile that binds UDP to 127.0.0.1 plus shared memory.
+# the demo and CI source this file. It keeps DDS traffic on loopback (README, "Keeping
+# ROS traffic on the machine"): discovery limited to localhost and a Fast DDS profile
+# that binds UDP to 127.0.0.1 plus shared memory.
 LVNAV_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export LVNAV_ROOT
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST

@@ -15,6 +15,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob(package_name + '/config/*.yaml')),
+        ('share/' + package_name + '/maps', [*glob('maps/*.osm.bz2'), 'maps/README.md']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -3,12 +3,11 @@
 
 import pytest
 
+from lvnav_sim.resources import map_path
 from lvnav_sim.roadmap import load_roadmap
-from lvnav_sim.testing import shared_data
 
-MAPS = shared_data('maps')
-SF_PATH = MAPS / 'sf_downtown_drive_2017.osm.bz2'
-OAKLAND_PATH = MAPS / 'west_oakland.osm.bz2'
+SF_PATH = map_path('sf_downtown_drive_2017.osm.bz2')
+OAKLAND_PATH = map_path('west_oakland.osm.bz2')
 
 
 @pytest.fixture(scope='session')

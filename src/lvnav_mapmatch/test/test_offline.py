@@ -12,11 +12,11 @@ from lvnav_mapmatch.synthetic import drive_route, noisy_estimates
 from lvnav_mapmatch.tracks import read_track
 from lvnav_sim.cli import main as lvnav_main
 from lvnav_sim.roadmap import random_route
-from lvnav_sim.testing import shared_data
+from lvnav_sim.testing import repo_data
 
 from .conftest import OAKLAND_PATH
 
-HUSKY_BAG = shared_data('bags', 'husky_gps_imu_odom')
+HUSKY_BAG = repo_data('bags', 'husky_gps_imu_odom')
 
 
 @pytest.fixture(scope='module')

@@ -45,6 +45,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from lvnav_sim.frames import enu_from_geodetic, geodetic_from_enu
+from lvnav_sim.resources import ResourceError, resolve_path
 
 __all__ = [
     'DRIVABLE_HIGHWAYS',
@@ -498,9 +499,13 @@ def load_roadmap(path: str | Path, datum: Datum | None = None,
                  max_segment_length_m: float = 50.0, strict: bool = False) -> RoadMap:
     """Load ``.osm``, ``.osm.bz2``/``.gz``, ``.geojson``/``.json`` into a :class:`RoadMap`.
 
+    ``path`` may be a ``package://<pkg>/<file>`` URI (:func:`lvnav_sim.resources.resolve_path`).
     ``datum`` defaults to the centre of the drivable roads' lat/lon bounding box.
     """
-    path = Path(path)
+    try:
+        path = resolve_path(path)
+    except ResourceError as exc:
+        raise RoadMapError(str(exc)) from None
     if not path.is_file():
         raise RoadMapError(f'{path}: no such map file')
     name = path.name.lower()

@@ -17,13 +17,14 @@ from pathlib import Path
 LOOPBACK_ENV = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
 
 
-def shared_data(*parts: str) -> Path:
-    """``<repository>/../shared/data/<parts>``: the real maps and bags the tests read.
+def repo_data(*parts: str) -> Path:
+    """``<repository>/data/<parts>``: the real third-party bags the tests read (data/README.md).
 
     The repository root is ``LVNAV_ROOT`` (tools/ros_env.sh sets it), else found from this
-    file (``src/lvnav_sim/lvnav_sim/testing.py``)."""
+    file (``src/lvnav_sim/lvnav_sim/testing.py``). Road maps are package data instead:
+    :func:`lvnav_sim.resources.map_path`."""
     root = os.environ.get('LVNAV_ROOT') or str(Path(__file__).resolve().parents[3])
-    return Path(root).resolve().parent / 'shared' / 'data' / Path(*parts)
+    return Path(root).resolve() / 'data' / Path(*parts)
 
 
 class LoopbackGuardError(RuntimeError):

@@ -12,9 +12,9 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader as RosbagsReader
 
 from lvnav_sim import bagio
-from lvnav_sim.testing import shared_data
+from lvnav_sim.testing import repo_data
 
-BAGS = shared_data('bags')
+BAGS = repo_data('bags')
 HUSKY = BAGS / 'husky_gps_imu_odom'
 STORE = bagio.jazzy_typestore()
 T = STORE.types

@@ -7,12 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lvnav_sim.resources import map_path
 from lvnav_sim.roadmap import Datum, RoadMapError, load_roadmap, random_route
-from lvnav_sim.testing import shared_data
 
-MAPS = shared_data('maps')
-OAKLAND = MAPS / 'west_oakland.osm.bz2'
-SF = MAPS / 'sf_downtown_drive_2017.osm.bz2'
+OAKLAND = map_path('west_oakland.osm.bz2')
+SF = map_path('sf_downtown_drive_2017.osm.bz2')
 LAT0, LON0 = 37.80, -122.30
 DEG_PER_M = 1.0 / 111_000.0
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lvnav_sim.config import load_config
-from lvnav_sim.testing import shared_data
+from lvnav_sim.resources import map_path
 from lvnav_sim.trajectories import (
     RouteTrajectory,
     StraightTrajectory,
@@ -19,7 +19,7 @@ from lvnav_sim.trajectories import (
     wander,
 )
 
-MAP = shared_data('maps', 'west_oakland.osm.bz2')
+MAP = map_path('west_oakland.osm.bz2')
 
 
 def _assert_kinematics(traj, t_end: float, dt: float = 0.01, tol: float = 1e-4,
@@ -98,7 +98,6 @@ def test_route_on_a_synthetic_corner_rounds_it_and_slows_down():
     _assert_kinematics(traj, traj.end_time_s - 1.0, dt=0.01, tol=2e-3, allowed_fraction=0.002)
 
 
-@pytest.mark.skipif(not MAP.is_file(), reason='shared road map not present')
 def test_route_following_on_a_real_map_stays_on_the_roads():
     """West Oakland: a 10-minute drive; every truth point within 2.5 m of a road segment
     (corners cut by at most 2 m, the polyline simplified within 0.5 m)."""

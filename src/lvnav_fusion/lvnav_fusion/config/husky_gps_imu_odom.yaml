@@ -1,5 +1,5 @@
 description: >-
-  lvnav fuse on the third-party Husky drive (shared/data/bags/husky_gps_imu_odom):
+  lvnav fuse on the third-party Husky drive (data/bags/husky_gps_imu_odom in the repository):
   yaw rate from /imu/data (the IMU is mounted with its y axis up: its accelerometer
   reads +g on y, and angular_velocity.y follows the wheel odometry's turn rate with
   correlation 0.85), speed from /husky_velocity_controller/odom twist (message

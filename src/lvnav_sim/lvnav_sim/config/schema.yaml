@@ -30,7 +30,7 @@ trajectory.wander_period_s: {type: float, unit: s, default: 60.0, min: 1.0, max:
 trajectory.turn_start_s: {type: float, unit: s, default: 600.0, min: 0.0, doc: start of the 90-degree turn}
 trajectory.turn_angle_rad: {type: float, unit: rad, default: 1.5708, min: -6.2832, max: 6.2832, source: Section 6.8, doc: heading change of the turn (positive = clockwise = right)}
 trajectory.turn_duration_s: {type: float, unit: s, default: 7.0, min: 0.5, max: 120.0, source: Section 6.8, doc: duration of the turn}
-trajectory.map_file: {type: str, default: '', doc: 'road map for kind=route (.osm, .osm.bz2, .geojson); relative paths are resolved against the working directory'}
+trajectory.map_file: {type: str, default: '', doc: 'road map for kind=route (.osm, .osm.bz2, .geojson); a package://<pkg>/<file> URI names a file installed with a package (package://lvnav_sim/maps/west_oakland.osm.bz2), other relative paths are resolved against the working directory'}
 trajectory.route_min_length_m: {type: float, unit: m, default: 3000.0, min: 10.0, doc: length of the random route to drive}
 trajectory.max_lateral_acceleration_m_s2: {type: float, unit: m/s**2, default: 2.0, min: 0.1, max: 9.0, doc: route following slows for turns to stay under this}
 trajectory.max_longitudinal_acceleration_m_s2: {type: float, unit: m/s**2, default: 1.5, min: 0.1, max: 9.0, doc: 'route following: speeding up and braking for turns stay under this'}
