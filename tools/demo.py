@@ -6,7 +6,7 @@
 2. When the drive ends, the nodes are stopped (SIGINT) and the bag is finalized.
 3. ``analysis_node`` replays the bag and writes ``<out>/report/`` (report.md, report.html,
    figures, summary.json).
-The terminal shows a progress bar for the drive (from ``/clock``) and for the analysis,
+A terminal shows a progress bar for the drive (from ``/clock``) and for the analysis,
 and ends with the summary table and the report's path.
 """
 
@@ -116,7 +116,8 @@ def run_drive(cfg_file: Path, duration_s: float, bag_dir: Path, logs: Path,
             sim_args += ['-p', f'run.real_time_factor:={rtf}']
         procs['sim_node'] = launch('lvnav_sim', 'sim_node', ros_args=sim_args,
                                    log_path=logs / 'sim_node.log')
-        with tqdm(total=round(duration_s), unit='sim s', desc='drive   ') as bar:
+        with tqdm(total=round(duration_s), unit='sim s', desc='drive   ',
+                  disable=None) as bar:
             while procs['sim_node'].poll() is None:
                 watcher.spin(0.1)
                 now = min(round(watcher.sim_time_s), bar.total)
@@ -144,7 +145,7 @@ def run_analysis(bag_dir: Path, report_dir: Path, logs: Path) -> dict:
     proc = launch('lvnav_fusion', 'analysis_node', ros_args=[
         '-p', f'bag:={bag_dir}', '-p', f'report_dir:={report_dir}', '-p', 'exit_when_done:=true'],
         log_path=logs / 'analysis_node.log')
-    with tqdm(total=100, unit='%', desc='analysis') as bar:
+    with tqdm(total=100, unit='%', desc='analysis', disable=None) as bar:
         progress = report_dir / 'progress.txt'
         while proc.poll() is None:
             time.sleep(0.2)
