@@ -21,7 +21,11 @@ What a :class:`RoadMap` holds
   cross in the plane are not: bridges stay unconnected).
 - A shapely 2 ``STRtree`` over the segments for nearest / within-distance queries.
 
-Bad input raises :class:`RoadMapError` with a message saying what is wrong. References to
+Bad input raises :class:`RoadMapError` with one line naming the file and saying what is
+wrong: no such file, a directory, an empty file, a truncated or corrupt ``.bz2``/``.gz``,
+XML that is not OSM (``<html>``), truncated or invalid XML/JSON, a GeoJSON that is not a
+FeatureCollection, no drivable roads (with what the file holds instead: only footways, only
+points, ...), an invalid latitude/longitude. References to
 nodes missing from the file (common at the edge of an extract) are, by default, handled by
 splitting the way there and are counted in ``RoadMap.issues``; ``strict=True`` makes them an
 error. A fix far from every road gives "no match" (``None`` / empty result), not an error.
@@ -35,6 +39,8 @@ import itertools
 import json
 import math
 import xml.etree.ElementTree as ET
+import zlib
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -137,7 +143,8 @@ class RoadMap:
         d = self.xy1 - self.xy0
         self.length = np.hypot(d[:, 0], d[:, 1])
         if np.any(self.length <= 0.0):
-            raise RoadMapError('road map has a zero-length segment')
+            raise RoadMapError(f'road map {self.source or "(in memory)"} has a zero-length '
+                               'segment')
         self.heading = np.arctan2(d[:, 0], d[:, 1])  # clockwise from North
         self.direction = d / self.length[:, None]  # unit along xy0 -> xy1
         self.geoms = shapely.linestrings(np.stack([self.xy0, self.xy1], axis=1))
@@ -299,13 +306,18 @@ class RoadMap:
                     raise RoadMapError(msg)
                 issues.append(msg)
         if not pieces:
-            raise RoadMapError(f'road map {source or "(in memory)"} has no drivable roads')
+            raise RoadMapError(f'road map {source or "(in memory)"} has no drivable roads '
+                               f'(its {len(ways)} drivable way(s) have fewer than two of their '
+                               'nodes in the file)')
         used = sorted({r for _, run in pieces for r in run})
         lat = np.array([nodes[r][0] for r in used])
         lon = np.array([nodes[r][1] for r in used])
         if not (np.all(np.isfinite(lat)) and np.all(np.isfinite(lon))
                 and np.all(np.abs(lat) <= 90.0) and np.all(np.abs(lon) <= 180.0)):
-            raise RoadMapError('road map has a node with an invalid latitude/longitude')
+            bad = next(r for r, la, lo in zip(used, lat, lon, strict=True)
+                       if not (abs(la) <= 90.0 and abs(lo) <= 180.0))
+            raise RoadMapError(f'road map {source or "(in memory)"}: node {bad} has an invalid '
+                               f'latitude/longitude {nodes[bad]}')
         if datum is None:
             datum = Datum(float(0.5 * (lat.min() + lat.max())),
                           float(0.5 * (lon.min() + lon.max())))
@@ -403,13 +415,53 @@ def _open_text(path: Path):
     return path.open('rb')
 
 
-def _read_osm_xml(path: Path) -> tuple[dict[int, tuple[float, float]], list[_Way], list[str]]:
+# nodes (id -> lat, lon deg), drivable ways, issues, what the file holds (for errors)
+_Parsed = tuple[dict[int, tuple[float, float]], list[_Way], list[str], str]
+_COMPRESSION = {'.bz2': 'bz2', '.gz': 'gzip'}
+
+
+def _one_line(text: object) -> str:
+    return ' '.join(str(text).split())
+
+
+def _read_error(path: Path, exc: BaseException) -> RoadMapError:
+    """The RoadMapError of an error raised while reading (and decompressing) ``path``."""
+    kind = _COMPRESSION.get(path.suffix.lower())
+    if isinstance(exc, EOFError):
+        return RoadMapError(f'{path}: truncated {kind} file (the compressed data end before '
+                            'their end-of-stream marker)')
+    if kind and (isinstance(exc, zlib.error) or getattr(exc, 'errno', None) is None):
+        return RoadMapError(f'{path}: not valid {kind} data ({_one_line(exc)})')
+    return RoadMapError(f'{path}: cannot read ({_one_line(getattr(exc, "strerror", None) or exc)})')
+
+
+def _xml_error(path: Path, exc: ET.ParseError, root: str | None) -> RoadMapError:
+    line, col = exc.position
+    if root is None and exc.code == 3:  # XML_ERROR_NO_ELEMENTS before any element
+        return RoadMapError(f'{path}: not valid OSM XML (no XML element: the file holds '
+                            'nothing)')
+    if root is not None and exc.code in (3, 5):  # no element found / unclosed token at EOF
+        return RoadMapError(f'{path}: not valid OSM XML (truncated: the file ends at line '
+                            f'{line}, column {col}, inside <{root}>)')
+    return RoadMapError(f'{path}: not valid OSM XML ({_one_line(exc)})')
+
+
+def _read_osm_xml(path: Path) -> _Parsed:
     nodes: dict[int, tuple[float, float]] = {}
     ways: list[_Way] = []
     issues: list[str] = []
+    n_ways = 0
+    root: str | None = None
     try:
         with _open_text(path) as fh:
-            for _, elem in ET.iterparse(fh, events=('end',)):
+            for event, elem in ET.iterparse(fh, events=('start', 'end')):
+                if event == 'start':
+                    if root is None:
+                        root = elem.tag
+                        if root != 'osm':
+                            raise RoadMapError(f'{path}: not an OSM file (its XML root is '
+                                               f'<{_one_line(root)}>, expected <osm>)')
+                    continue
                 tag = elem.tag
                 if tag == 'node':
                     try:
@@ -419,6 +471,7 @@ def _read_osm_xml(path: Path) -> tuple[dict[int, tuple[float, float]], list[_Way
                         issues.append(f'node {elem.attrib.get("id")!r} has no valid lat/lon')
                     elem.clear()
                 elif tag == 'way':
+                    n_ways += 1
                     tags = {t.attrib.get('k', ''): t.attrib.get('v', '')
                             for t in elem.iter('tag')}
                     if _is_drivable(tags):
@@ -433,66 +486,89 @@ def _read_osm_xml(path: Path) -> tuple[dict[int, tuple[float, float]], list[_Way
                 elif tag == 'relation':
                     elem.clear()
     except ET.ParseError as exc:
-        raise RoadMapError(f'{path}: not valid OSM XML ({exc})') from None
-    except (OSError, EOFError) as exc:
-        raise RoadMapError(f'{path}: cannot read ({exc})') from None
-    return nodes, ways, issues
+        raise _xml_error(path, exc, root) from None
+    except (OSError, EOFError, zlib.error) as exc:
+        raise _read_error(path, exc) from None
+    found = (f'{len(nodes)} nodes and {n_ways} ways, none of them a drivable highway'
+             if n_ways else f'{len(nodes)} nodes and no ways')
+    return nodes, ways, issues, found
 
 
-def _read_geojson(path: Path) -> tuple[dict[int, tuple[float, float]], list[_Way], list[str]]:
+def _read_geojson(path: Path) -> _Parsed:
     """GeoJSON LineString/MultiLineString features with OSM tags as properties.
 
     Vertices with identical coordinates (to 1e-7 deg) are one graph node, so connectivity
     comes from shared coordinates. The way id is ``properties.osmid`` / ``osm_id`` /
-    ``id`` / ``feature.id`` (else the feature's index, negated).
+    ``id`` / ``feature.id`` (else the feature's index, negated). Features that are not
+    objects, or lines whose coordinates are not a list of positions, are skipped and
+    listed in the issues.
     """
     try:
         with _open_text(path) as fh:
             data = json.load(fh)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise RoadMapError(f'{path}: not valid GeoJSON ({exc})') from None
-    except (OSError, EOFError) as exc:
-        raise RoadMapError(f'{path}: cannot read ({exc})') from None
+        raise RoadMapError(f'{path}: not valid GeoJSON ({_one_line(exc)})') from None
+    except (OSError, EOFError, zlib.error) as exc:
+        raise _read_error(path, exc) from None
     if not isinstance(data, dict) or data.get('type') != 'FeatureCollection':
         raise RoadMapError(f'{path}: GeoJSON must be a FeatureCollection')
+    features = data.get('features') or []
+    if not isinstance(features, list):
+        raise RoadMapError(f'{path}: GeoJSON "features" must be a list, got '
+                           f'{type(features).__name__}')
     nodes: dict[int, tuple[float, float]] = {}
     key_to_id: dict[tuple[int, int], int] = {}
     ways: list[_Way] = []
     issues: list[str] = []
-    for k, feat in enumerate(data.get('features') or []):
-        geom = (feat or {}).get('geometry') or {}
-        props = {str(a): str(b) for a, b in ((feat or {}).get('properties') or {}).items()
-                 if b is not None}
+    kinds: Counter[str] = Counter()
+    for k, feat in enumerate(features):
+        if not isinstance(feat, dict):
+            issues.append(f'feature {k} is not an object')
+            kinds['not an object'] += 1
+            continue
+        geom = feat.get('geometry') if isinstance(feat.get('geometry'), dict) else {}
+        kinds[str(geom.get('type') or 'no geometry')] += 1
+        raw_props = feat.get('properties') if isinstance(feat.get('properties'), dict) else {}
+        props = {str(a): str(b) for a, b in raw_props.items() if b is not None}
         if not _is_drivable(props):
             continue
         raw_id = next((props[n] for n in ('osmid', 'osm_id', '@id', 'id') if n in props),
-                      (feat or {}).get('id', -(k + 1)))
+                      feat.get('id', -(k + 1)))
         try:
             wid = int(str(raw_id).rsplit('/', 1)[-1])
         except ValueError:
             wid = -(k + 1)
+        coords = geom.get('coordinates')
         if geom.get('type') == 'LineString':
-            lines = [geom.get('coordinates') or []]
+            lines = [coords]
         elif geom.get('type') == 'MultiLineString':
-            lines = geom.get('coordinates') or []
+            lines = coords if isinstance(coords, list) else [None]
         else:
             issues.append(f'feature {k}: geometry {geom.get("type")!r} is not a line')
             continue
         for line in lines:
+            if not isinstance(line, list):
+                issues.append(f'feature {k}: coordinates {_one_line(line)[:40]!r} are not a '
+                              'list of positions')
+                continue
             refs = []
             for c in line:
                 try:
                     lon, lat = float(c[0]), float(c[1])
-                except (TypeError, ValueError, IndexError):
-                    issues.append(f'feature {k}: malformed coordinate {c!r}')
+                    key = (round(lat * 1e7), round(lon * 1e7))
+                except (TypeError, ValueError, IndexError, KeyError, OverflowError):
+                    issues.append(f'feature {k}: malformed coordinate {_one_line(c)[:40]!r}')
                     continue
-                key = (round(lat * 1e7), round(lon * 1e7))
                 if key not in key_to_id:
                     key_to_id[key] = len(key_to_id) + 1
                     nodes[key_to_id[key]] = (lat, lon)
                 refs.append(key_to_id[key])
             ways.append(_make_way(wid, refs, props))
-    return nodes, ways, issues
+    found = (f'{len(features)} feature{"s" if len(features) > 1 else ""}: '
+             + ', '.join(f'{n} {kind}' for kind, n in kinds.most_common())
+             + '; roads are LineString features with a drivable highway tag'
+             if features else 'no features')
+    return nodes, ways, issues, found
 
 
 def load_roadmap(path: str | Path, datum: Datum | None = None,
@@ -506,17 +582,27 @@ def load_roadmap(path: str | Path, datum: Datum | None = None,
         path = resolve_path(path)
     except ResourceError as exc:
         raise RoadMapError(str(exc)) from None
+    if path.is_dir():
+        raise RoadMapError(f'{path}: is a directory, not a map file')
     if not path.is_file():
         raise RoadMapError(f'{path}: no such map file')
+    try:
+        if path.stat().st_size == 0:
+            raise RoadMapError(f'{path}: empty file (0 bytes), not a road map')
+    except OSError as exc:
+        raise _read_error(path, exc) from None
     name = path.name.lower()
     for suffix in ('.bz2', '.gz'):
         name = name.removesuffix(suffix)
     if name.endswith(('.geojson', '.json')):
-        nodes, ways, issues = _read_geojson(path)
+        nodes, ways, issues, found = _read_geojson(path)
     elif name.endswith(('.osm', '.xml')):
-        nodes, ways, issues = _read_osm_xml(path)
+        nodes, ways, issues, found = _read_osm_xml(path)
     else:
         raise RoadMapError(f'{path}: unknown map format (use .osm, .osm.bz2 or .geojson)')
+    if not ways:
+        first = f'; {issues[0]}' if issues else ''
+        raise RoadMapError(f'road map {path} has no drivable roads ({found}{first})')
     return RoadMap.from_ways(nodes, ways, datum=datum,
                              max_segment_length_m=max_segment_length_m, strict=strict,
                              source=str(path), issues=issues)

@@ -1,7 +1,9 @@
 """The road-map loader: real OSM extracts and small hand-written maps with known answers."""
 
+import bz2
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -226,3 +228,115 @@ def test_random_route_rejects_a_negative_length():
     m = load_roadmap(OAKLAND)
     with pytest.raises(RoadMapError, match='min_length_m must be a finite length'):
         random_route(m, np.random.default_rng(0), -1.0)
+
+
+# ---------------------------------------------------------------- malformed maps (issue 17)
+# Each is written in tmp_path from the real West Oakland extract; the error must be ONE line
+# naming the file and saying what is wrong (the callers print exactly that line).
+def _oakland_xml() -> str:
+    return bz2.decompress(OAKLAND.read_bytes()).decode('utf-8')
+
+
+def _truncated_bz2(tmp_path):
+    raw = OAKLAND.read_bytes()
+    return 'oakland.osm.bz2', raw[:len(raw) // 2]
+
+
+def _truncated_xml(tmp_path):
+    xml = _oakland_xml()
+    return 'oakland.osm', xml[:len(xml) // 2].encode()
+
+
+def _no_drivable_ways(tmp_path):
+    xml = re.sub(r'<tag k="highway" v="[^"]*"', '<tag k="highway" v="footway"', _oakland_xml())
+    return 'footways.osm', xml.encode()
+
+
+def _no_ways(tmp_path):
+    return 'nodes.osm', re.sub(r'<way .*?</way>', '', _oakland_xml(), flags=re.S).encode()
+
+
+def _geojson_points(tmp_path):
+    m = load_roadmap(OAKLAND)
+    lat, lon = m.to_geodetic(m.vertex_xy)
+    fc = {'type': 'FeatureCollection', 'features': [
+        {'type': 'Feature', 'properties': {'highway': 'residential'},
+         'geometry': {'type': 'Point', 'coordinates': [float(b), float(a)]}}
+        for a, b in zip(lat, lon, strict=True)]}
+    return 'points.geojson', json.dumps(fc).encode()
+
+
+def _empty(tmp_path):
+    return 'empty.osm.bz2', b''
+
+
+def _empty_content(tmp_path):
+    return 'nothing.osm.bz2', bz2.compress(b'')
+
+
+def _html(tmp_path):
+    return 'page.osm', b'<!DOCTYPE html>\n<html><body>Not found</body></html>\n'
+
+
+def _binary(tmp_path):
+    return 'image.osm', b'\x89PNG\r\n\x1a\n' + bytes(range(256)) * 4
+
+
+def _osm_named_geojson(tmp_path):
+    return 'roads.geojson.bz2', OAKLAND.read_bytes()
+
+
+def _features_not_objects(tmp_path):
+    return 'odd.geojson', b'{"type": "FeatureCollection", "features": [null, 5, "road"]}'
+
+
+def _bad_coordinates(tmp_path):
+    return 'coords.geojson', json.dumps({'type': 'FeatureCollection', 'features': [
+        {'type': 'Feature', 'properties': {'highway': 'residential'},
+         'geometry': {'type': 'LineString', 'coordinates': 5}}]}).encode()
+
+
+def _not_bz2(tmp_path):
+    return 'plain.osm.bz2', _oakland_xml().encode()[:2000]
+
+
+@pytest.mark.parametrize(('make', 'message'), [
+    (_truncated_bz2, r'truncated bz2 file \(the compressed data end before'),
+    (_truncated_xml, r'not valid OSM XML \(truncated: the file ends at line \d+, column \d+, '
+                     r'inside <osm>\)'),
+    (_no_drivable_ways, r'has no drivable roads \(\d+ nodes and \d+ ways, none of them a '
+                        r'drivable highway\)'),
+    (_no_ways, r'has no drivable roads \(\d+ nodes and no ways\)'),
+    (_geojson_points, r'has no drivable roads \(\d+ features: \d+ Point; roads are LineString'),
+    (_empty, r'empty file \(0 bytes\), not a road map'),
+    (_empty_content, r'not valid OSM XML \(no XML element: the file holds nothing\)'),
+    (_html, r'not an OSM file \(its XML root is <html>, expected <osm>\)'),
+    (_binary, r'not valid OSM XML \(not well-formed'),
+    (_osm_named_geojson, r'not valid GeoJSON \(Expecting value: line 1 column 1'),
+    (_features_not_objects, r'has no drivable roads \(3 features: 3 not an object; '),
+    (_bad_coordinates, r'has no drivable roads \(1 feature: 1 LineString; .*feature 0: '
+                       r"coordinates '5' are not a list of positions\)"),
+    (_not_bz2, r'not valid bz2 data \(Invalid data stream\)'),
+])
+def test_a_malformed_map_is_one_line_naming_the_file_and_the_problem(tmp_path, make, message):
+    name, data = make(tmp_path)
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(RoadMapError, match=message) as info:
+        load_roadmap(path)
+    text = str(info.value)
+    assert str(path) in text
+    assert '\n' not in text
+
+
+def test_a_directory_is_not_a_map(tmp_path):
+    (tmp_path / 'maps.osm').mkdir()
+    with pytest.raises(RoadMapError, match=r'maps\.osm: is a directory, not a map file'):
+        load_roadmap(tmp_path / 'maps.osm')
+
+
+def test_an_invalid_latitude_names_the_file_and_the_node(tmp_path):
+    path = _osm(tmp_path, {1: (0, 0), 2: (0, 100)}, [(7, [1, 2], RES)])
+    path.write_text(re.sub(r'lat="[^"]*"', 'lat="97.5"', path.read_text(), count=1))
+    with pytest.raises(RoadMapError, match=r'm.osm: node 1 has an invalid latitude/longitude'):
+        load_roadmap(path)
