@@ -99,6 +99,7 @@ class Budget:
     preset: str
     system: AnalysisSystem
     result: BudgetResult
+    bag_problems: tuple[str, ...] = ()  # what a recovered damaged bag lost (compute_bag)
 
 
 def _fusion_presets() -> dict[str, Any]:
@@ -232,7 +233,8 @@ def _stamp_s(msg: Any, log_ns: int) -> float:
     return log_ns * 1e-9
 
 
-def drive_from_bag(path: str, cfg: Mapping[str, Any]):
+def drive_from_bag(path: str, cfg: Mapping[str, Any], recover: bool = False,
+                   problems: list[str] | None = None):
     """The nominal trajectory and measurement schedule recorded in a bag.
 
     Trajectory: ``/lvnav/truth/odometry`` if present, else ``/lvnav/fusion/odometry``
@@ -240,31 +242,34 @@ def drive_from_bag(path: str, cfg: Mapping[str, Any]):
     ``linear.x``), interpolated on the filter grid from its first to its last stamp.
     Schedule: a sensor is measured at a step when one of its messages is stamped within
     half a filter period of it; a gap in its messages is an outage.
+
+    A damaged bag raises ``bagio.BagCorruptError`` (naming the file and the offset);
+    ``recover=True`` reads its readable part, and what it skipped is appended to
+    ``problems`` (when given).
     """
     from lvnav_fusion.reference_system import RecordedDrive
-    from lvnav_sim.bagio import BagError, BagReader
+    from lvnav_sim.bagio import BagReader
 
     T = float(cfg['run.filter_period_s'])
-    try:
-        with BagReader(path) as bag:
-            topic = next((tp for tp in TRAJECTORY_TOPICS if tp in bag.topics), None)
-            if topic is None:
-                raise BudgetError(f'bag {path}: no trajectory ({" or ".join(TRAJECTORY_TOPICS)})')
-            ts, yaw, speed = [], [], []
-            for mm in bag.messages(topics=[topic]):
-                od = bag.deserialize(mm.data, mm.msgtype)
-                q = od.pose.pose.orientation
-                ts.append(_stamp_s(od, mm.t_ns))
-                yaw.append(math.atan2(2 * (q.w * q.z + q.x * q.y),
-                                      1 - 2 * (q.y * q.y + q.z * q.z)))
-                speed.append(od.twist.twist.linear.x)
-            stamps: dict[str, list[float]] = {}
-            for sensor, tp in SCHEDULE_TOPICS.items():
-                if tp in bag.topics:
-                    stamps[sensor] = [_stamp_s(bag.deserialize(mm.data, mm.msgtype), mm.t_ns)
-                                      for mm in bag.messages(topics=[tp])]
-    except BagError as exc:
-        raise BudgetError(f'bag {path}: {exc}') from None
+    with BagReader(path, recover=recover) as bag:
+        topic = next((tp for tp in TRAJECTORY_TOPICS if tp in bag.topics), None)
+        if topic is None:
+            raise BudgetError(f'bag {path}: no trajectory ({" or ".join(TRAJECTORY_TOPICS)})')
+        ts, yaw, speed = [], [], []
+        for mm in bag.messages(topics=[topic]):
+            od = bag.deserialize(mm.data, mm.msgtype)
+            q = od.pose.pose.orientation
+            ts.append(_stamp_s(od, mm.t_ns))
+            yaw.append(math.atan2(2 * (q.w * q.z + q.x * q.y),
+                                  1 - 2 * (q.y * q.y + q.z * q.z)))
+            speed.append(od.twist.twist.linear.x)
+        stamps: dict[str, list[float]] = {}
+        for sensor, tp in SCHEDULE_TOPICS.items():
+            if tp in bag.topics:
+                stamps[sensor] = [_stamp_s(bag.deserialize(mm.data, mm.msgtype), mm.t_ns)
+                                  for mm in bag.messages(topics=[tp])]
+        if problems is not None:
+            problems.extend(p for p in bag.problems if p not in problems)
     if len(ts) < 2:
         raise BudgetError(f'bag {path}: {topic} has fewer than two messages')
     ts_a = np.asarray(ts)
@@ -284,21 +289,25 @@ def drive_from_bag(path: str, cfg: Mapping[str, Any]):
                          source=f'{path} ({topic})')
 
 
-def compute_bag(path: str, overrides: Mapping[str, Any] | None = None) -> Budget:
+def compute_bag(path: str, overrides: Mapping[str, Any] | None = None,
+                recover: bool = False) -> Budget:
     """The budget of a recorded drive: configuration ``/lvnav/config`` of the bag (plus
-    ``overrides``), trajectory and schedule from its messages (:func:`drive_from_bag`)."""
+    ``overrides``), trajectory and schedule from its messages (:func:`drive_from_bag`).
+
+    A missing or damaged bag raises ``bagio.BagError`` (its message names the file);
+    with ``recover=True`` the readable part is analysed, and what was skipped is in
+    ``Budget.bag_problems`` and the notes."""
     from lvnav_fusion.reference_system import (
         ReferenceSystemError,
         _analysis_options,
         land_vehicle_problem,
     )
-    from lvnav_sim.bagio import BagError, read_config
+    from lvnav_sim.bagio import BagReader
     from lvnav_sim.config import Config, ConfigError
 
-    try:
-        text = read_config(path)
-    except BagError as exc:
-        raise BudgetError(f'bag {path}: {exc}') from None
+    with BagReader(path, recover=recover) as bag:
+        text = bag.config_text()
+        problems = list(bag.problems)
     if text is None:
         raise BudgetError(f'bag {path} holds no /lvnav/config; it cannot be analysed')
     try:
@@ -306,17 +315,18 @@ def compute_bag(path: str, overrides: Mapping[str, Any] | None = None) -> Budget
         cfg = Config.from_yaml(text)
         if sysk:
             cfg = cfg.replace(**sysk)
-        drive = drive_from_bag(path, cfg)
+        drive = drive_from_bag(path, cfg, recover=recover, problems=problems)
         problem, units, factors, notes = land_vehicle_problem(
             cfg, quantization=opts['analysis.odometer_quantization'], drive=drive)
     except (ConfigError, ReferenceSystemError) as exc:
         raise BudgetError(str(exc)) from None
+    notes = [*notes, *(f'damaged bag read with recover, skipped: {p}' for p in problems)]
     system = AnalysisSystem(problem=problem, units=units, display_factors=factors,
                             notes=notes, description=f'recorded drive {path}')
     from pathlib import Path
 
     return Budget(preset=f'bag:{Path(path).name}', system=system,
-                  result=_ordered(run(problem)))
+                  result=_ordered(run(problem)), bag_problems=tuple(problems))
 
 
 def _scale_vector(budget: Budget, scale: Mapping[str, float] | None) -> np.ndarray:

@@ -5,6 +5,7 @@
     lvnav budget --preset dgps --at 1300 --json b.json --csv b.csv --plot b.png
     lvnav budget --preset gm-example --json - --scale R=2    # "doubling R" (Section 2.2)
     lvnav budget --bag bags/run1 --json -                    # a recorded drive
+    lvnav budget --bag damaged_bag --recover --json -        # its readable part
 
 A Markdown table goes to stdout (to stderr when ``--json -`` takes stdout). See
 :mod:`lvnav_fusion.budget` for the JSON contract and the meaning of ``--scale``.
@@ -76,12 +77,18 @@ def write_json_and_table(json_path: str, text: str, table: str) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the command; returns the exit code (2 on a bad request, with the reason)."""
+    """Run the command; returns the exit code (2 on a bad request, with the reason; a
+    missing or damaged bag raises ``bagio.BagError``, which ``lvnav`` prints on one
+    line with exit code 2)."""
     try:
         overrides = _parse_set(args.set)
         scale = _parse_scale(args.scale)
+        if getattr(args, 'recover', False) and not getattr(args, 'bag', None):
+            raise BudgetError('--recover applies to --bag only')
         if getattr(args, 'bag', None):
-            budget = compute_bag(args.bag, overrides)
+            budget = compute_bag(args.bag, overrides, recover=getattr(args, 'recover', False))
+            for problem in budget.bag_problems:
+                sys.stderr.write(f'lvnav budget: damaged bag, skipped: {problem}\n')
         else:
             budget = compute(args.preset, overrides)
         snap = snapshot(budget, at=args.at, scale=scale)
@@ -101,6 +108,7 @@ def main(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add ``budget`` to the ``lvnav`` command (entry point ``lvnav.commands``)."""
+    from lvnav_sim.cli import seconds
     p = subparsers.add_parser(
         'budget',
         help='error budget of a preset (sensitivity analysis, Chapter 2)',
@@ -114,18 +122,20 @@ def register(subparsers) -> None:
     src.add_argument('--bag', metavar='DIR',
                      help='a recorded drive (rosbag2 MCAP): its /lvnav/config, trajectory '
                           '(truth, else the estimate) and measurement schedule')
+    p.add_argument('--recover', action='store_true',
+                   help='with --bag: analyse the readable part of a truncated or corrupt bag')
     p.add_argument('--set', action='append', metavar='KEY=VALUE',
                    help='override a key of the system description (repeatable)')
-    p.add_argument('--at', type=float, default=None, metavar='SECONDS',
+    p.add_argument('--at', type=seconds, default=None, metavar='SECONDS',
                    help='time of the budget (default: the last step)')
     p.add_argument('--json', required=True, metavar='FILE', help="JSON output ('-' = stdout)")
     p.add_argument('--csv', metavar='FILE', help='time histories as CSV')
     p.add_argument('--plot', metavar='FILE.png', help='RMS error against time per group')
-    p.add_argument('--plot-from', type=float, default=None, metavar='SECONDS',
+    p.add_argument('--plot-from', type=seconds, default=None, metavar='SECONDS',
                    help='start the plot at this time')
     p.add_argument('--scale', action='append', metavar='GROUP=FACTOR',
                    help="multiply a group's mean-square value, from the computed budget")
-    p.set_defaults(func=main)
+    p.set_defaults(func=main, errors=(BudgetError,))
 
 
 def _safe_presets() -> list[str]:

@@ -12,6 +12,9 @@ every second, and ``/lvnav/config``: the same topics and types as ``ekf_node``.
 gps_heading map``); ``--gps-until S`` withholds fixes from ``S`` seconds after the first
 message on (dead reckoning from there); ``--report FILE`` writes the statistics as JSON
 (counts, innovation statistics per input, RMS distance to the fixes, final drift).
+``--recover`` fuses the readable part of a truncated or corrupt bag (what was skipped
+is in the report's ``bag_problems`` and on stderr); without it a damaged bag ends the
+command with one line naming the file and the byte offset, exit code 2.
 """
 
 from __future__ import annotations
@@ -20,14 +23,16 @@ import argparse
 import heapq
 import json
 import math
+import shutil
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from lvnav_fusion.errors import InputRejectedError
+from lvnav_fusion.errors import FusionError, InputRejectedError
 from lvnav_fusion.fusion import Estimate, FusionCore
 from lvnav_fusion.ros_adapters import (
     DIAGNOSTICS_TOPIC,
@@ -44,10 +49,24 @@ from lvnav_fusion.ros_adapters import (
 __all__ = ['fuse_bag', 'register']
 
 _KIND_OF = {'gyro_volts': 'gyro', 'gyro_imu': 'gyro'}
+#: The input kinds ``--inputs`` takes.
+INPUT_KINDS = ('gyro', 'odometer', 'speed', 'gps', 'compass', 'gps_heading', 'map')
+
+
+def _input_kind(text: str) -> str:
+    """argparse ``type=`` of ``--inputs``."""
+    import argparse
+
+    if text not in INPUT_KINDS:
+        raise argparse.ArgumentTypeError(
+            f'unknown input kind {text!r}; the kinds are {", ".join(INPUT_KINDS)}')
+    return text
 
 
 def register(subparsers: Any) -> None:
     """Add ``fuse`` to the ``lvnav`` command."""
+    from lvnav_sim.cli import seconds
+
     p = subparsers.add_parser('fuse', help='run the EKF over a bag and write the estimates',
                               description=__doc__.split('\n\n')[0])
     p.add_argument('--bag', required=True, metavar='DIR', help='input bag')
@@ -55,13 +74,15 @@ def register(subparsers: Any) -> None:
     p.add_argument('--preset', default=None, help='named preset (default: the bag config)')
     p.add_argument('--config-file', default=None, metavar='FILE', help='YAML over the preset')
     p.add_argument('--set', action='append', metavar='KEY=VALUE', help='edit one key')
-    p.add_argument('--inputs', nargs='+', default=None, metavar='KIND',
-                   help='use only these input kinds')
-    p.add_argument('--gps-until', type=float, default=None, metavar='SECONDS',
+    p.add_argument('--inputs', nargs='+', default=None, metavar='KIND', type=_input_kind,
+                   help=f'use only these input kinds ({", ".join(INPUT_KINDS)})')
+    p.add_argument('--gps-until', type=seconds, default=None, metavar='SECONDS',
                    help='withhold fixes from this many seconds after the start')
+    p.add_argument('--recover', action='store_true',
+                   help='fuse the readable part of a truncated or corrupt bag')
     p.add_argument('--report', default=None, metavar='FILE', help='statistics as JSON')
     p.add_argument('--quiet', action='store_true')
-    p.set_defaults(func=_main)
+    p.set_defaults(func=_main, errors=(FusionError,))
 
 
 def _config(args: argparse.Namespace) -> Any:
@@ -71,7 +92,7 @@ def _config(args: argparse.Namespace) -> Any:
     overrides = parse_set_arguments(args.set)
     if args.preset or args.config_file:
         return load_config(args.preset, overrides=overrides, file=args.config_file)
-    text = bagio.read_config(args.bag)
+    text = bagio.read_config(args.bag, recover=args.recover)
     if text:
         cfg = Config.from_yaml(text)
         return cfg.replace(**overrides) if overrides else cfg
@@ -79,15 +100,12 @@ def _config(args: argparse.Namespace) -> Any:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from lvnav_sim.config import ConfigError
-
-    try:
-        cfg = _config(args)
-        report = fuse_bag(args.bag, args.out, cfg, inputs=args.inputs,
-                          gps_until_s=args.gps_until)
-    except (ConfigError, OSError, ValueError) as exc:
-        print(f'lvnav fuse: {exc}', file=sys.stderr)
-        return 2
+    """The command; bad input raises (``lvnav`` prints it on one line, exit code 2)."""
+    cfg = _config(args)
+    report = fuse_bag(args.bag, args.out, cfg, inputs=args.inputs,
+                      gps_until_s=args.gps_until, recover=args.recover)
+    for problem in report.get('bag_problems', []):
+        print(f'lvnav fuse: damaged bag, skipped: {problem}', file=sys.stderr)
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=2, sort_keys=True))
     if not args.quiet:
@@ -108,23 +126,32 @@ def _first_fix_datum(bag: Any, topic: str) -> tuple[float, float, float] | None:
 
 def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
              inputs: Sequence[str] | None = None,
-             gps_until_s: float | None = None) -> dict[str, Any]:
-    """Fuse ``bag_in`` into ``bag_out`` (module docstring); returns the statistics."""
+             gps_until_s: float | None = None, recover: bool = False) -> dict[str, Any]:
+    """Fuse ``bag_in`` into ``bag_out`` (module docstring); returns the statistics.
+
+    ``recover``: read the readable part of a damaged bag (``bagio.BagReader``); the
+    report's ``bag_problems`` lists what was skipped. Raises :class:`FusionError` when
+    the bag holds none of the inputs."""
     from lvnav_sim import bagio
 
     topics = input_topics(cfg)
     if inputs is not None:
+        enabled = sorted({_KIND_OF.get(v[1], v[1]) for v in topics.values()})
         topics = {t: v for t, v in topics.items() if _KIND_OF.get(v[1], v[1]) in inputs}
+        if not topics:
+            raise FusionError(f'--inputs {" ".join(inputs)}: the configuration enables none '
+                              f'of these input kinds (it enables: {", ".join(enabled)})')
     core = FusionCore(cfg)
     period = float(cfg['fusion.output_period_s'])
     estimates: list[Estimate] = []
     fixes: list[tuple[float, np.ndarray]] = []
     withheld: list[tuple[float, np.ndarray]] = []
     adapter_rejects: dict[str, dict[str, int]] = {}
-    with bagio.BagReader(bag_in) as bag:
+    with bagio.BagReader(bag_in, recover=recover) as bag:
         present = {t: v for t, v in topics.items() if t in bag.topics}
         if not present:
-            raise ValueError(f'{bag_in}: none of the input topics {sorted(topics)} is in the bag')
+            raise FusionError(f'{bag_in}: none of the input topics {sorted(topics)} is in '
+                              f'the bag (it holds {sorted(bag.topics) or "no topic"})')
         datum = None
         gps_topics = [t for t, v in present.items() if v[1] == 'gps']
         if cfg['fusion.datum'] == 'first_fix' and gps_topics:
@@ -132,7 +159,7 @@ def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
         t_first: float | None = None
         next_out: float | None = None
         next_diag: float | None = None
-        with bagio.BagWriter(bag_out) as out:
+        with _removed_on_damage(bag_out), bagio.BagWriter(bag_out) as out:
             out.add_topic(ODOMETRY_TOPIC, 'nav_msgs/msg/Odometry')
             out.add_topic(SENSOR_ERRORS_TOPIC, 'diagnostic_msgs/msg/DiagnosticArray')
             out.add_topic(DIAGNOSTICS_TOPIC, 'diagnostic_msgs/msg/DiagnosticArray')
@@ -179,7 +206,23 @@ def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
                         core.summary(), t_ns, core.initialized, est)))
                     next_diag = est.stamp + 1.0
             core.flush()
-    return _report(core, estimates, fixes, withheld, adapter_rejects, gps_until_s)
+    report = _report(core, estimates, fixes, withheld, adapter_rejects, gps_until_s)
+    if bag.problems:
+        report['bag_problems'] = list(bag.problems)
+    return report
+
+
+@contextmanager
+def _removed_on_damage(bag_out: str | Path) -> Iterator[None]:
+    """A damaged input found while fusing (no ``--recover``) leaves no half-written
+    output bag behind."""
+    from lvnav_sim.bagio import BagCorruptError
+
+    try:
+        yield
+    except BagCorruptError:
+        shutil.rmtree(bag_out, ignore_errors=True)
+        raise
 
 
 def _stamp_ordered(records, window_s: float):

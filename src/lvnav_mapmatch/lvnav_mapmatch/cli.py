@@ -1,6 +1,10 @@
 """``lvnav mapmatch``: match a recorded track offline; the HMM baseline beside ours.
 
-    lvnav mapmatch --map MAP.osm.bz2 --fixes TRACK.{csv,gpx,mcap|bag folder} --json OUT.json
+    lvnav mapmatch --map MAP.osm.bz2 --fixes TRACK.{csv,gpx,mcap,bag|bag folder} --json OUT.json
+
+A bag is read with ``lvnav_sim.bagio`` (rosbag2 MCAP, or a ROS 1 ``.bag``); a damaged
+one ends the command with one line naming the file (exit code 2), ``--recover`` matches
+its readable part.
 
 The JSON: ``"matches"`` (one entry per fix: ``t`` s from the first fix, ``way_id`` OSM way
 or null when not locked, ``lat``/``lon`` of the matched road point, or of the fused
@@ -46,17 +50,22 @@ def register(subparsers) -> None:
                    help='ENU datum (default: the centre of the map)')
     p.add_argument('--max-segment', type=float, default=20.0, help='map segment length (m)')
     p.add_argument('--no-baseline', action='store_true', help='skip the HMM baseline')
-    p.set_defaults(func=_main)
+    p.add_argument('--recover', action='store_true',
+                   help='match the readable part of a truncated or corrupt bag')
+    p.set_defaults(func=_main, errors=(MapMatchError,))
 
 
 def match_track(map_path: Path, fixes_path: Path, fix_sigma_m: float = 10.0,
                 datum: Datum | None = None, max_segment_m: float = 20.0,
                 fix_topic: str | None = None, odom_topic: str | None = 'auto',
-                baseline: bool = True, params: MatcherParams | None = None) -> dict:
-    """Everything ``lvnav mapmatch`` writes, as a dict."""
+                baseline: bool = True, params: MatcherParams | None = None,
+                recover: bool = False) -> dict:
+    """Everything ``lvnav mapmatch`` writes, as a dict (``recover``: a damaged bag's
+    readable part)."""
     roadmap = load_roadmap(map_path, datum=datum, max_segment_length_m=max_segment_m)
     track = read_track(fixes_path, fix_topic=fix_topic,
-                       odom_topic=None if odom_topic == 'none' else odom_topic)
+                       odom_topic=None if odom_topic == 'none' else odom_topic,
+                       recover=recover)
     ests = fuse_track(track, roadmap.datum, fix_sigma_m=fix_sigma_m)
     params = params or MatcherParams(default_position_sigma_m=fix_sigma_m)
     matcher = CostMatcher(roadmap, params)
@@ -122,7 +131,8 @@ def _main(args: argparse.Namespace) -> int:
     try:
         out = match_track(args.map, args.fixes, fix_sigma_m=args.fix_sigma, datum=datum,
                           max_segment_m=args.max_segment, fix_topic=args.fix_topic,
-                          odom_topic=args.odom_topic, baseline=not args.no_baseline)
+                          odom_topic=args.odom_topic, baseline=not args.no_baseline,
+                          recover=args.recover)
     except (MapMatchError, RoadMapError) as exc:
         print(f'lvnav mapmatch: {exc}', file=sys.stderr)
         return 2

@@ -137,34 +137,30 @@ def read_gpx(path: Path) -> Track:
 
 
 def read_bag(path: Path, fix_topic: str | None = None,
-             odom_topic: str | None = None) -> Track:
-    """A rosbag2 (or ROS 1) bag: the first ``sensor_msgs/NavSatFix`` topic (or
-    ``fix_topic``), and optionally ``nav_msgs/Odometry`` forward speed (``odom_topic``, or
-    the first Odometry topic when ``odom_topic`` is ``'auto'``)."""
-    from rosbags.highlevel import AnyReader
+             odom_topic: str | None = None, recover: bool = False) -> Track:
+    """A rosbag2 MCAP (or ROS 1) bag, read with ``lvnav_sim.bagio``: the first
+    ``sensor_msgs/NavSatFix`` topic (or ``fix_topic``), and optionally
+    ``nav_msgs/Odometry`` forward speed (``odom_topic``, or the first Odometry topic when
+    ``odom_topic`` is ``'auto'``). A missing or damaged bag raises ``bagio.BagError``
+    naming the file; ``recover=True`` reads the readable part of a damaged one."""
+    from lvnav_sim.bagio import BagReader
 
     path = Path(path)
-    try:
-        reader = AnyReader([path])
-        reader.open()
-    except Exception as exc:  # rosbags raises several reader error types
-        raise TrackFormatError(f'{path}: cannot open the bag ({exc})') from None
-    try:
-        fixes = [c for c in reader.connections if c.msgtype == 'sensor_msgs/msg/NavSatFix'
-                 and (fix_topic is None or c.topic == fix_topic)]
+    with BagReader(path, recover=recover) as reader:
+        fixes = [n for n, info in reader.topics.items()
+                 if info.msgtype == 'sensor_msgs/msg/NavSatFix'
+                 and (fix_topic is None or n == fix_topic)][:1]
         if not fixes:
             raise TrackFormatError(f'{path}: no sensor_msgs/NavSatFix topic'
                                    + (f' named {fix_topic}' if fix_topic else ''))
-        fixes = [c for c in fixes if c.topic == fixes[0].topic]
-        odoms = []
+        odoms: list[str] = []
         if odom_topic:
-            odoms = [c for c in reader.connections if c.msgtype == 'nav_msgs/msg/Odometry'
-                     and (odom_topic == 'auto' or c.topic == odom_topic)]
-            if odoms:
-                odoms = [c for c in odoms if c.topic == odoms[0].topic]
+            odoms = [n for n, info in reader.topics.items()
+                     if info.msgtype == 'nav_msgs/msg/Odometry'
+                     and (odom_topic == 'auto' or n == odom_topic)][:1]
         t, lat, lon, sig = [], [], [], []
-        for conn, _, raw in reader.messages(connections=fixes):
-            msg = reader.deserialize(raw, conn.msgtype)
+        for m in reader.messages(topics=fixes):
+            msg = reader.deserialize(m.data, m.msgtype)
             if msg.status.status < 0:  # STATUS_NO_FIX
                 continue
             t.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
@@ -174,12 +170,10 @@ def read_bag(path: Path, fix_topic: str | None = None,
             known = msg.position_covariance_type > 0 and np.all(np.isfinite(cov))
             sig.append(math.sqrt(max(cov[0], cov[4], 0.0)) if known else math.nan)
         ot, ov = [], []
-        for conn, _, raw in reader.messages(connections=odoms):
-            msg = reader.deserialize(raw, conn.msgtype)
+        for m in reader.messages(topics=odoms) if odoms else ():
+            msg = reader.deserialize(m.data, m.msgtype)
             ot.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
             ov.append(msg.twist.twist.linear.x)
-    finally:
-        reader.close()
     track = _finish(t, lat, lon, sigma=sig, source=str(path))
     if ot:
         order = np.argsort(ot)
@@ -189,9 +183,9 @@ def read_bag(path: Path, fix_topic: str | None = None,
 
 
 def read_track(path: str | Path, fix_topic: str | None = None,
-               odom_topic: str | None = 'auto') -> Track:
-    """Dispatch on the file: ``.csv``, ``.gpx``, else a bag (folder, ``.mcap``, ``.db3``,
-    ``.bag``)."""
+               odom_topic: str | None = 'auto', recover: bool = False) -> Track:
+    """Dispatch on the file: ``.csv``, ``.gpx``, else a bag (folder, ``.mcap``, ``.bag``;
+    ``recover``: the readable part of a damaged one)."""
     path = Path(path)
     if not path.exists():
         raise TrackFormatError(f'{path}: no such track file')
@@ -201,7 +195,7 @@ def read_track(path: str | Path, fix_topic: str | None = None,
     if name.endswith('.gpx'):
         return read_gpx(path)
     if path.is_dir() or name.endswith(('.mcap', '.db3', '.bag')):
-        return read_bag(path, fix_topic=fix_topic, odom_topic=odom_topic)
+        return read_bag(path, fix_topic=fix_topic, odom_topic=odom_topic, recover=recover)
     raise TrackFormatError(f'{path}: unknown track format (use .csv, .gpx or a bag)')
 
 

@@ -82,6 +82,7 @@ __all__ = [
     'BagCorruptError',
     'BagError',
     'BagMessage',
+    'BagNotFoundError',
     'BagReader',
     'BagTypeError',
     'BagWriteError',
@@ -99,6 +100,8 @@ CONFIG_TOPIC = '/lvnav/config'
 CONFIG_TYPE = 'std_msgs/msg/String'
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
+ROS1_MAGIC = b'#ROSBAG V2.0\n'  # a ROS 1 bag, read by _Ros1File
+SQLITE_MAGIC = b'SQLite format 3\x00'
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_CHUNK_INDEX, _OP_STATISTICS, _OP_DATA_END = 8, 11, 15
 _FOOTER_SIZE = 1 + 8 + 20 + 8  # opcode, length, (summary_start, summary_offset_start, crc), magic
@@ -112,14 +115,27 @@ class BagError(Exception):
 
 
 class BagCorruptError(BagError):
-    """A bag file is truncated or damaged; ``path`` and ``offset`` say where."""
+    """A bag file is truncated or damaged; ``path`` and ``offset`` say where.
 
-    def __init__(self, path: Path | str, offset: int, reason: str) -> None:
+    ``offset=None``: the damage has no offset (a ``metadata.yaml`` naming missing
+    files); ``self.offset`` is then 0. ``recoverable``: whether ``recover=True`` can
+    read a part of it (the message then says so); False for a file that is no MCAP
+    file at all."""
+
+    def __init__(self, path: Path | str, offset: int | None, reason: str,
+                 recoverable: bool = True) -> None:
         self.path = Path(path)
-        self.offset = int(offset)
+        self.offset = int(offset or 0)
         self.reason = reason
-        super().__init__(f'{self.path}: {reason} at byte offset {self.offset} '
-                         '(open with recover=True / --recover to read the readable part)')
+        self.recoverable = recoverable
+        where = '' if offset is None else f' at byte offset {self.offset}'
+        hint = (' (open with recover=True / --recover to read the readable part)'
+                if recoverable else '')
+        super().__init__(f'{self.path}: {reason}{where}{hint}')
+
+
+class BagNotFoundError(BagError, FileNotFoundError):
+    """No bag at the path: nothing there, or a directory without bag files."""
 
 
 class BagWriteError(BagError):
@@ -385,16 +401,18 @@ class _McapFile:
     def open(self) -> None:
         self.size = self.path.stat().st_size
         with self.path.open('rb') as f:
-            if f.read(8) != MCAP_MAGIC:
-                self._fail(0, 'not an MCAP file (bad magic bytes at the start)', fatal=True)
+            head = f.read(16)
+            if head[:8] != MCAP_MAGIC:
+                raise BagCorruptError(self.path, 0, not_mcap_reason(self.path, head),
+                                      recoverable=False)
             summary_start = self._read_footer(f)
             if summary_start:
                 self._read_summary(f, summary_start)
             else:
                 self._scan_all(f)
 
-    def _fail(self, offset: int, reason: str, fatal: bool = False) -> None:
-        if fatal or not self.recover:
+    def _fail(self, offset: int, reason: str) -> None:
+        if not self.recover:
             raise BagCorruptError(self.path, offset, reason)
         self.problems.append(f'{self.path.name}: {reason} at byte offset {offset}')
 
@@ -501,8 +519,7 @@ class _McapFile:
         try:
             return _parse_chunk(body)
         except Exception as exc:
-            detail = f'{type(exc).__name__}: {exc}' if str(exc) else type(exc).__name__
-            self._fail(pos, f'corrupt chunk ({detail})')
+            self._fail(pos, f'corrupt chunk ({_one_line(exc)})')
             return []
 
     def _scan_all(self, f: BinaryIO) -> None:
@@ -583,6 +600,85 @@ class _McapFile:
             yield t, cid, data
 
 
+class _Ros1File:
+    """One ROS 1 bag file, read with rosbags' ``rosbag1.Reader``; the messages are
+    converted to CDR (``ros1_to_cdr``: the ROS 2 ``std_msgs/Header`` has no ``seq``) so
+    that the rest of lvnav sees what a rosbag2 bag would hold. Types outside Jazzy come
+    from the bag's own definitions. A damaged ROS 1 bag is not recovered."""
+
+    def __init__(self, path: Path, recover: bool, problems: list[str]) -> None:
+        self.path = path
+        self.problems = problems
+        self.chans: dict[int, _Chan] = {}
+        self.counts: dict[int, int] = {}
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        self._reader: Any = None
+        self._store = jazzy_typestore()
+
+    def open(self) -> None:
+        from rosbags.rosbag1 import Reader, ReaderError
+
+        try:
+            self._reader = Reader(self.path)
+            self._reader.open()
+        except ReaderError as exc:
+            raise BagCorruptError(self.path, None, f'unreadable ROS 1 bag ({_one_line(exc)})',
+                                  recoverable=False) from None
+        for conn in self._reader.connections:
+            msgdef = self._register(conn)
+            if msgdef is None:
+                continue
+            latched = bool(getattr(conn.ext, 'latching', 0))
+            self.chans[conn.id] = _Chan(conn.id, conn.topic, conn.msgtype, msgdef,
+                                        [QOS_LATCHED if latched else QOS_RELIABLE], 'cdr')
+            self.counts[conn.id] = conn.msgcount
+        if self._reader.message_count:
+            self.start_ns, self.end_ns = self._reader.start_time, self._reader.end_time - 1
+
+    def _register(self, conn: Any) -> str | None:
+        """The ROS 2 definition of a type outside Jazzy ('' for a Jazzy type), None (and
+        a problem) when the bag's definition does not parse."""
+        if conn.msgtype in self._store.fielddefs:
+            return ''
+        try:
+            types = get_types_from_msg(conn.msgdef.data, conn.msgtype)
+            self._store.register({k: v for k, v in types.items()
+                                  if k not in self._store.fielddefs})
+            return self._store.generate_msgdef(conn.msgtype, ros_version=2)[0]
+        except Exception as exc:  # rosbags raises several parser error types
+            self.problems.append(f'{self.path.name}: skipping {conn.topic}: the definition '
+                                 f'of {conn.msgtype} does not parse ({_one_line(exc)})')
+            return None
+
+    def messages(self, chan_ids: set[int], start: int, stop: int
+                 ) -> Iterator[tuple[int, int, bytes]]:
+        """(t_ns, channel id, CDR data) in time order, start <= t < stop."""
+        from rosbags.rosbag1 import ReaderError
+
+        conns = [c for c in self._reader.connections if c.id in chan_ids]
+        to_cdr = self._store.ros1_to_cdr
+        try:
+            for conn, t, raw in self._reader.messages(connections=conns, start=start,
+                                                      stop=stop):
+                yield t, conn.id, bytes(to_cdr(raw, conn.msgtype))
+        except ReaderError as exc:
+            raise BagCorruptError(self.path, None, f'unreadable ROS 1 bag ({_one_line(exc)})',
+                                  recoverable=False) from None
+
+
+def _bag_file(path: Path, recover: bool, problems: list[str]) -> _McapFile | _Ros1File:
+    """The reader of one file of a bag: MCAP, or a ROS 1 bag (by its first bytes)."""
+    try:
+        with path.open('rb') as f:
+            head = f.read(len(ROS1_MAGIC))
+    except OSError:
+        head = b''  # _McapFile.open raises the error naming the file
+    if head == ROS1_MAGIC:
+        return _Ros1File(path, recover, problems)
+    return _McapFile(path, recover, problems)
+
+
 _CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, len(compression)
 _MSG_HEAD = struct.Struct('<HIQQ')      # channel id, sequence, log time, publish time
 _U64 = struct.Struct('<Q')
@@ -630,32 +726,65 @@ def _parse_chunk(body: bytes) -> list[Any]:
     return out
 
 
-def _bag_files(path: Path) -> tuple[list[Path], dict[str, Any] | None]:
-    """The MCAP files of a bag (directory with or without metadata.yaml, or one file)."""
+def not_mcap_reason(path: Path, head: bytes) -> str:
+    """Why a file starting with the bytes ``head`` is no MCAP file, and what to do."""
+    if not head:
+        return 'not an MCAP file (empty, 0 bytes)'
+    if head.startswith(SQLITE_MAGIC):
+        return ('not an MCAP file but a rosbag2 SQLite3 file; convert it with '
+                f'`rosbags-convert --src {path.parent} --dst DIR --dst-storage mcap`')
+    return 'not an MCAP file (bad magic bytes at the start)'
+
+
+def _one_line(exc: BaseException) -> str:
+    """``Type: message`` on one line (YAML errors span several)."""
+    text = ' '.join(str(exc).split())
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
+
+
+def _bag_files(path: Path, recover: bool = False, problems: list[str] | None = None
+               ) -> tuple[list[Path], dict[str, Any] | None]:
+    """The MCAP files of a bag (directory with or without metadata.yaml, or one file).
+
+    With ``recover``, a ``metadata.yaml`` that cannot be used (does not parse, lists
+    missing files) is passed over for the directory's ``.mcap`` files, and said so in
+    ``problems``."""
     if not path.exists():
-        raise FileNotFoundError(f'no bag at {path}')
+        raise BagNotFoundError(f'no bag at {path}')
     if path.is_file():
         return [path], None
     meta_path = path / 'metadata.yaml'
     if meta_path.is_file():
         try:
-            meta = yaml.safe_load(meta_path.read_text(encoding='utf-8'))
-            info = meta['rosbag2_bagfile_information']
-            storage = info.get('storage_identifier', 'mcap')
-            names = [Path(p).name for p in info['relative_file_paths']]
-        except (yaml.YAMLError, KeyError, TypeError) as exc:
-            raise BagCorruptError(meta_path, 0, f'unreadable metadata.yaml ({exc})') from None
-        if storage != 'mcap':
-            raise BagError(f'{path}: storage {storage!r} is not supported (only mcap)')
-        files = [path / n for n in names]
-        missing = [str(p) for p in files if not p.is_file()]
-        if missing:
-            raise BagError(f'{path}: files listed in metadata.yaml are missing: {missing}')
-        return files, info
+            return _metadata_files(path, meta_path)
+        except BagCorruptError as exc:
+            if not recover:
+                raise
+            if problems is not None:
+                problems.append(f'{exc}; reading the .mcap files of {path} instead')
     files = sorted(path.glob('*.mcap'))
     if not files:
-        raise FileNotFoundError(f'{path} holds no metadata.yaml and no .mcap file')
+        raise BagNotFoundError(f'{path} holds no metadata.yaml and no .mcap file')
     return files, None
+
+
+def _metadata_files(path: Path, meta_path: Path) -> tuple[list[Path], dict[str, Any]]:
+    try:
+        meta = yaml.safe_load(meta_path.read_text(encoding='utf-8'))
+        info = meta['rosbag2_bagfile_information']
+        storage = info.get('storage_identifier', 'mcap')
+        names = [Path(p).name for p in info['relative_file_paths']]
+    except (yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise BagCorruptError(meta_path, None, f'does not parse ({_one_line(exc)})') from None
+    if storage != 'mcap':
+        hint = (f'; convert it with `rosbags-convert --src {path} --dst DIR '
+                '--dst-storage mcap`' if storage == 'sqlite3' else '')
+        raise BagError(f'{path}: storage {storage!r} is not supported (only mcap){hint}')
+    files = [path / n for n in names]
+    missing = [str(p) for p in files if not p.is_file()]
+    if missing:
+        raise BagCorruptError(meta_path, None, f'files listed in it are missing: {missing}')
+    return files, info
 
 
 class BagReader:
@@ -673,8 +802,8 @@ class BagReader:
         self.path = Path(path)
         self.recover = recover
         self.problems: list[str] = []
-        self.files, self.metadata = _bag_files(self.path)
-        self._files = [_McapFile(p, recover, self.problems) for p in self.files]
+        self.files, self.metadata = _bag_files(self.path, recover, self.problems)
+        self._files = [_bag_file(p, recover, self.problems) for p in self.files]
         self._topic_chans: dict[str, list[tuple[int, int]]] = {}  # topic -> [(file, chan)]
         self.topics: dict[str, TopicInfo] = {}
         self._store: Typestore | None = None
@@ -760,7 +889,7 @@ class BagReader:
                 iters.append(self._tag(mf, ids, start, stop, i))
         yield from heapq.merge(*iters, key=lambda m: m.t_ns)
 
-    def _tag(self, mf: _McapFile, ids: set[int], start: int, stop: int,
+    def _tag(self, mf: _McapFile | _Ros1File, ids: set[int], start: int, stop: int,
              i: int) -> Iterator[BagMessage]:
         for t, cid, data in mf.messages(ids, start, stop):
             ch = mf.chans[cid]

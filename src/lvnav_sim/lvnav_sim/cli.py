@@ -7,25 +7,74 @@ Each package registers its subcommands in the ``lvnav.commands`` entry-point gro
 
 A registered object is a callable ``register(subparsers) -> None`` that adds one
 subparser and sets ``func`` (a callable taking the parsed ``argparse.Namespace`` and
-returning an exit code) with ``parser.set_defaults(func=...)``.
+returning an exit code) with ``parser.set_defaults(func=...)``; it may also set
+``errors``, a tuple of its package's error classes (``set_defaults(func=...,
+errors=(BudgetError,))``). Those, the bag, configuration, road-map and trajectory
+errors of lvnav_sim and the OS errors of a missing or unreadable file end the command
+with one line on stderr, ``lvnav COMMAND: <what is wrong>``, and exit code 2
+(:data:`EXIT_CODES`). Any other exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
+from typing import NoReturn
 
 ENTRY_POINT_GROUP = 'lvnav.commands'
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: The exit codes of every lvnav command (also in ``lvnav --help`` and docs/bags.md).
+EXIT_CODES = {
+    EXIT_OK: 'done',
+    EXIT_FAILED: 'the command ran but part of the work failed (e.g. sweep points)',
+    EXIT_BAD_INPUT: 'bad arguments, configuration or input file (missing, damaged, '
+                    'wrong format); one line on stderr names it',
+}
+#: OS errors that mean "this path cannot be used", not a bug.
+FILE_ERRORS: tuple[type[OSError], ...] = (
+    FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+    PermissionError)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with a usage error on one line: ``PROG: error: MESSAGE (PROG --help)``,
+    exit code 2. Subcommand parsers are of this class too."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f'{self.prog}: error: {one_line(message)} '
+                                  f'(see {self.prog} --help)\n')
+
+
+def finite_float(text: str) -> float:
+    """argparse ``type=``: a finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'{text!r} is not a finite number')
+    return value
+
+
+def seconds(text: str) -> float:
+    """argparse ``type=``: a finite time in seconds, >= 0."""
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'{text} s is negative; give a time >= 0 s')
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='lvnav',
         description='lvnav: land-vehicle navigation (GPS / dead reckoning) '
         'simulation, fusion, error budgets and map-matching.',
+        epilog='exit codes: ' + '; '.join(f'{k} {v}' for k, v in EXIT_CODES.items()),
     )
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND')
     seen: set[str] = set()
@@ -38,14 +87,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def input_errors(args: argparse.Namespace) -> tuple[type[BaseException], ...]:
+    """The exceptions that are the user's bad input, not a bug: lvnav_sim's own errors,
+    :data:`FILE_ERRORS`, and the ``errors`` the subcommand declared."""
+    from lvnav_sim.bagio import BagError
+    from lvnav_sim.config import ConfigError
+    from lvnav_sim.roadmap import RoadMapError
+    from lvnav_sim.trajectories import TrajectoryError
+
+    return (BagError, ConfigError, RoadMapError, TrajectoryError, *FILE_ERRORS,
+            *getattr(args, 'errors', ()))
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (an OS error as its own text, which names
+    the file)."""
+    return ' '.join(str(exc).split()) or type(exc).__name__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``lvnav COMMAND ...``; returns the process exit code."""
+    """Run ``lvnav COMMAND ...``; returns the process exit code (:data:`EXIT_CODES`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, 'func', None) is None:
         parser.print_help()
-        return 2
-    return int(args.func(args) or 0)
+        return EXIT_BAD_INPUT
+    errors = input_errors(args)
+    try:
+        return int(args.func(args) or 0)
+    except errors as exc:
+        print(f'lvnav {args.command}: {one_line(exc)}', file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == '__main__':
