@@ -45,6 +45,11 @@ def matched_overrides() -> dict[str, Any]:
         'filter.initial.acceleration_rms_m_s2': 0.01,
         'filter.odometer_quantization_noise_fraction': 1.0 / math.sqrt(6.0),
         'filter.odometer_quantization_model': 'phase',
+        # the filter's gyro noise = the reference's (the thesis filter assumes more: the
+        # schema's reading of Table A.3); its random-walk bias psd as measured before the
+        # schema read Table A.1 in V^2/s (the bias models cannot be matched anyway)
+        'filter.gyro_noise_rms_rad_s': 4.71e-4,
+        'filter.gyro_bias_psd': 2.0821e-11,
         'gyro.scale_factor_error_fraction': 0.0,
         'truth.errors_rate_hz': 10.0,
     }

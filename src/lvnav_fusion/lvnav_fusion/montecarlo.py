@@ -20,10 +20,24 @@ the sensitivity analysis of the same preset):
   ``ekf_start='nominal'`` at the true state at t = 0 with ``P_f(0)`` as the budget
   assumes). The estimate at a time is the one after every record stamped at or before it.
 
-Diagnostic ``odometer='unquantized'`` (linearized filter only): the filter reads the
-simulated shaft's continuous phase instead of the counted pulses, and the prediction
-leaves out the budget's quantization group: it isolates the quantization model (the
-simulator's counting at constant speed is not the budget's independent-phase model).
+The odometer (``odometer=``). The simulator counts pulses from a shaft; at the thesis's
+exactly constant speed its quantization error is a slow saw-tooth, which is neither of
+the budget's reference models (``analysis.odometer_quantization``: Table A.6's white
+``S_o/3`` per interval, or independent pulse phases per sample). So by default
+(``'model'``) both filters read a count made from the simulated shaft's continuous phase
+(``sum dD / S_true``, what the simulator floors) plus the budget's own quantization model,
+drawn per seed: ``thesis``, a random walk in the count stepping by ``N(0, 1/9)`` pulses at
+each multiple of the filter period ``T`` (white ``S_o/3`` per interval, as Eq. 5.62 with
+Table A.6); ``exact``, an independent ``U(0, 1)`` pulse phase at each sample (``d_k /
+S_o``, Eq. 3.22-3.25 with independent ``d_k``). Simulator and budget are then the same
+model. The EKF accepts whole pulses only, so it reads that count on a finer virtual
+encoder, ``M`` counts per pulse (:func:`fine_encoder`: ``S_o / M`` per count, the filter's
+``K_S_b`` and quantization fraction rescaled so that every distance, noise and bias term is
+the same in metres; ``M`` = 30 at 20 cm, the rounding adds 0.2 % to the quantization
+variance); its scale-factor estimate is converted back to m per pulse.
+``'counted'`` feeds the simulator's counted pulses (the physical shaft: the documented
+speed disagreement), ``'unquantized'`` (linearized filter only) the continuous phase with
+the quantization group left out of the prediction.
 
 Errors are estimate minus truth in the budget's output rows ``C_f`` (cross track
 positive to the right of the nominal heading), in the budget's display units (deg,
@@ -77,9 +91,13 @@ FALSE_ALARM = 1e-3
 #: The two filters of the cross-check.
 FILTERS = ('linearized', 'ekf')
 
-#: Odometer input of the linearized filter: counted pulses, or the diagnostic without
-#: quantization (the shaft's continuous phase).
-ODOMETERS = ('counted', 'unquantized')
+#: Odometer input of the filters: the shaft's phase with the budget's quantization model
+#: (default), the simulator's counted pulses, or (linearized filter only) the shaft's
+#: continuous phase without quantization.
+ODOMETERS = ('model', 'counted', 'unquantized')
+#: Spawn key of the per-seed generator of the ``'model'`` quantization (apart from every
+#: simulator component's, ``lvnav_sim.sensors.COMPONENTS``).
+_QUANTIZATION_SPAWN_KEY = 1000
 #: The budget group that ``odometer='unquantized'`` leaves out of the prediction.
 QUANTIZATION_GROUP = 'odometer quantization noise'
 
@@ -258,6 +276,49 @@ def _measurements(plan: Plan, chunk, odometer: str = 'counted') -> tuple[np.ndar
     return z, u - omega_bar
 
 
+def model_quantized_counts(plan: Plan, chunk, seed: int) -> np.ndarray:
+    """Cumulative odometer counts (float, per odometer sample) with the budget's reference
+    quantization (``analysis.odometer_quantization`` of the plan) on the simulated shaft's
+    continuous phase; see the module docstring."""
+    o = chunk.odometer
+    ds = np.diff(o.distance, prepend=o.distance[0])
+    phase = np.cumsum(ds / o.scale_factor)                 # pulses, unquantized
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed),
+                                                       spawn_key=(_QUANTIZATION_SPAWN_KEY,)))
+    if plan.cfg['analysis.odometer_quantization'] == 'thesis':
+        T = float(plan.cfg['run.filter_period_s'])
+        j = np.floor(np.asarray(o.t, float) / T + 1e-6).astype(int)   # multiples of T passed
+        steps = rng.standard_normal(int(j.max()) + 1) / 3.0          # S_o/3 = 1/3 pulse
+        steps[0] = 0.0
+        return phase + np.cumsum(steps)[j]
+    return phase + rng.uniform(0.0, 1.0, phase.size)      # d_k / S_o, independent
+
+
+#: Finest count of the EKF's virtual encoder (m) and the largest counts per pulse.
+_FINE_MIN_M, _FINE_MAX = 0.001, 30
+
+
+def fine_encoder(cfg: Mapping[str, Any]) -> tuple[int, dict[str, Any]]:
+    """``(M, overrides)``: counts per pulse of the EKF's virtual encoder and the
+    configuration edits that describe the same odometer in those counts (``S_o / M`` per
+    count, ``K_S_b / M``, quantization RMS the same in metres; the scale-factor bias
+    fractions are relative to ``S_o`` and stay). Limited by the schema's ranges."""
+    S_o = float(cfg['odometer.nominal_scale_factor_m_per_pulse'])
+    q = float(cfg['filter.odometer_quantization_noise_fraction'])
+    M = int(min(_FINE_MAX, S_o / _FINE_MIN_M + 1e-9, 10.0 / q if q > 0 else _FINE_MAX))
+    return max(M, 1), {
+        'odometer.nominal_scale_factor_m_per_pulse': S_o / max(M, 1),
+        'filter.odometer_quantization_noise_fraction': q * max(M, 1),
+        'filter.odometer_speed_error_rate': float(cfg['filter.odometer_speed_error_rate'])
+        / max(M, 1)}
+
+
+def _with_counts(chunk, counts: np.ndarray):
+    from dataclasses import replace
+
+    return replace(chunk, odometer=replace(chunk.odometer, count=counts))
+
+
 def _truth(plan: Plan, chunk) -> np.ndarray:
     """True values in filter-state coordinates at the evaluation steps (E x m); states
     the truth does not define stay 0 (their ``C_f`` columns are 0 in every output)."""
@@ -330,20 +391,30 @@ def linearized_run(plan: Plan, chunk, odometer: str = 'counted') -> np.ndarray:
 EKF_STARTS = ('fix', 'nominal')
 
 
-def ekf_run(plan: Plan, chunk, start: str = 'fix') -> np.ndarray:
+def ekf_run(plan: Plan, chunk, start: str = 'fix', fine: int = 1) -> np.ndarray:
     """The EKF (``FusionCore``) on one simulated run: its state (E x m) after every
     record stamped at or before each evaluation time.
 
     ``start='fix'``: the EKF's own start-up (first fix, heading from the course between
     fixes ``fusion.init_distance_m`` apart, speed from the last odometer interval), as a
     user runs it. ``start='nominal'``: started at t = 0 at the nominal (= true) state with
-    the filter's ``P_f(0)``, the budget's assumption (``x_hat_f(0) = 0``).
+    the filter's ``P_f(0)``, the budget's assumption (``x_hat_f(0) = 0``). ``fine``: the
+    chunk's odometer counts are those of :func:`fine_encoder` with ``fine`` counts a pulse.
     """
     from lvnav_fusion.fusion import FusionCore, records_from_simulation
 
     if start not in EKF_STARTS:
         raise MonteCarloError(f'unknown EKF start {start!r}; known: {", ".join(EKF_STARTS)}')
     cfg = plan.cfg
+    if fine != 1:
+        M, over = fine_encoder(cfg)
+        if fine != M:
+            raise MonteCarloError(f'the fine encoder has {M} counts a pulse, not {fine}')
+        if cfg['filter.odometer_quantization_model'] == 'phase':
+            raise MonteCarloError("the EKF's phase odometer model needs whole pulses: use "
+                                  "odometer='counted' with filter.odometer_quantization_model"
+                                  ': phase')
+        cfg = cfg.replace(**over)
     core = FusionCore(cfg)
     if start == 'nominal':
         core.initialize(float(plan.times[0]), plan.xbar[0].copy())
@@ -368,6 +439,8 @@ def ekf_run(plan: Plan, chunk, start: str = 'fix') -> np.ndarray:
             break
         core.push(meas)
     take(math.inf)
+    if fine != 1 and 'odo_sf_bias' in plan.names:
+        out[:, plan.names.index('odo_sf_bias')] *= fine      # m per count -> m per pulse
     return out
 
 
@@ -394,19 +467,26 @@ def _task(args: tuple) -> dict[str, list]:
     out: dict[str, list] = {f: [] for f in filters}
     for seed in seeds:
         chunk = _simulate(plan, seed)
+        ekf_chunk, fine = chunk, 1
+        if odometer == 'model' and chunk.odometer is not None:
+            counts = model_quantized_counts(plan, chunk, seed)
+            chunk = _with_counts(chunk, counts)
+            if 'ekf' in filters:
+                fine = fine_encoder(plan.cfg)[0]
+                ekf_chunk = _with_counts(chunk, np.round(counts * fine).astype(np.int64))
         truth = _truth(plan, chunk)
         if 'linearized' in filters:
             out['linearized'].append(_errors(plan, linearized_run(plan, chunk, odometer),
                                              truth))
         if 'ekf' in filters:
-            out['ekf'].append(_errors(plan, ekf_run(plan, chunk, ekf_start), truth))
+            out['ekf'].append(_errors(plan, ekf_run(plan, ekf_chunk, ekf_start, fine), truth))
     return out
 
 
 def run_seeds(preset: str, seeds: Sequence[int], at: Sequence[float],
               overrides: Mapping[str, Any] | None = None,
               filters: Sequence[str] = FILTERS, processes: int = 1,
-              ekf_start: str = 'fix', odometer: str = 'counted') -> dict[str, np.ndarray]:
+              ekf_start: str = 'fix', odometer: str = 'model') -> dict[str, np.ndarray]:
     """Errors per filter: arrays (runs x times x outputs), display units, seed order."""
     overrides = dict(overrides or {})
     for f in filters:
@@ -418,7 +498,7 @@ def run_seeds(preset: str, seeds: Sequence[int], at: Sequence[float],
         raise MonteCarloError(f'unknown EKF start {ekf_start!r}; known: {", ".join(EKF_STARTS)}')
     if odometer not in ODOMETERS:
         raise MonteCarloError(f'unknown odometer {odometer!r}; known: {", ".join(ODOMETERS)}')
-    if odometer != 'counted' and 'ekf' in filters:
+    if odometer == 'unquantized' and 'ekf' in filters:
         raise MonteCarloError("odometer='unquantized' is a diagnostic of the linearized filter "
                               'only (the EKF reads counted pulses)')
     _plan_cached(preset, overrides, at)            # validate here, before any worker
@@ -450,7 +530,7 @@ def compare(preset: str, runs: int, at: Sequence[float] | None = None,
             overrides: Mapping[str, Any] | None = None, first_seed: int = 1,
             filters: Sequence[str] = FILTERS, processes: int = 1,
             false_alarm: float = FALSE_ALARM, ekf_start: str = 'fix',
-            odometer: str = 'counted') -> dict[str, Any]:
+            odometer: str = 'model') -> dict[str, Any]:
     """Sample RMS over ``runs`` seeds against the budget's predicted RMS, per filter,
     state and time; the JSON of ``lvnav montecarlo``. With ``odometer='unquantized'``
     (linearized filter only) the prediction leaves out the budget's group

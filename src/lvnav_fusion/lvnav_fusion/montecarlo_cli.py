@@ -78,9 +78,10 @@ def register(subparsers) -> None:
     p.add_argument('--ekf-start', choices=EKF_STARTS, default='fix',
                    help="fix: the EKF's own start-up (default); nominal: at the true state "
                         "at t = 0 with P_f(0), as the budget assumes")
-    p.add_argument('--odometer', choices=ODOMETERS, default='counted',
-                   help='unquantized: diagnostic, the linearized filter reads the shaft phase '
-                        'and the prediction drops the quantization group (with --filter '
-                        'linearized)')
+    p.add_argument('--odometer', choices=ODOMETERS, default='model',
+                   help="model (default): the shaft's phase with the budget's quantization "
+                        'model; counted: the simulated pulses; unquantized: diagnostic, the '
+                        'linearized filter reads the shaft phase and the prediction drops the '
+                        'quantization group (with --filter linearized)')
     p.add_argument('--json', required=True, metavar='FILE', help="JSON output ('-' = stdout)")
     p.set_defaults(func=main)

@@ -50,17 +50,21 @@ Decisions (the spec README's list of slips; each also in the budget's notes):
   because they enter linearly and are independent of every other source.
 - **Eq. 5.66**: ``H_r w_r`` read as ``H_r delta x_r``.
 - **Odometer sign**: Eq. 5.28 (``D_meas = V T - S_b N - K V N``), which follows Eq. 3.21.
-- **Odometer quantization** (``analysis.odometer_quantization``): ``exact`` (default)
-  models pulse counting: ``D_meas - D_true = d_k - d_k-1`` with ``d_k ~ U(0, S_o)``
-  independent per sample (variance ``S_o^2/12``), so consecutive interval errors are
-  correlated (lag-one covariance ``-S_o^2/12``) and their sum telescopes; RMS per interval
-  ``S_o/sqrt(6)``. ``thesis`` uses Table A.6's white noise of RMS ``S_o/3`` instead. The
-  filter always assumes white noise of ``filter.odometer_quantization_noise_fraction
-  S_o`` (Table A.3). (Independent phases hold when the distance per interval varies by
-  more than a pulse between samples; at an exactly constant speed the phase is nearly
-  deterministic.)
-- **Gyro units of Tables A.1-A.3**: rad/s (the configuration schema's decision:
-  4.71e-4 = 0.6 mV x K_T). ``docs/validation.md`` shows the effect of the alternative.
+- **Odometer quantization** (``analysis.odometer_quantization``, a configuration key:
+  every thesis preset sets ``thesis``, the schema default is ``exact``): ``thesis`` is
+  the thesis's reference, Table A.6's white noise of RMS ``S_o/3`` per interval.
+  ``exact`` (lvnav) models pulse counting: ``D_meas - D_true = d_k - d_k-1`` with
+  ``d_k ~ U(0, S_o)`` independent per sample (variance ``S_o^2/12``), so consecutive
+  interval errors are correlated (lag-one covariance ``-S_o^2/12``) and their sum
+  telescopes; RMS per interval ``S_o/sqrt(6)``. The filter assumes white noise of
+  ``filter.odometer_quantization_noise_fraction S_o`` (Table A.3) or carries the phase
+  (``filter.odometer_quantization_model: phase``). (Independent phases hold when the
+  distance per interval varies by more than a pulse between samples; at an exactly
+  constant speed the simulator's phase is nearly deterministic.)
+- **Gyro entries of Tables A.1-A.3**: the configuration schema's reading (the filter's
+  bias psd a spectral density in V^2/s, times K_T^2; its noise a spectral density in
+  rad^2/s, per-sample RMS ``4.71e-4 / sqrt(T)``; the reference noise the RMS of one
+  sample per T, Eq. 5.17). ``docs/validation.md`` shows every candidate reading.
 - **Initial covariance**: the reference processes start stationary (their
   ``initial_covariance``); the kinematic perturbations are zero (truth = nominal); the
   filter's ``P_f(0)`` is ``filter.initial.*`` (lvnav's choice; the thesis gives none).
@@ -218,8 +222,12 @@ def _kinematic_F(V: float, th: float, has_map: bool) -> np.ndarray:
 
 
 def _analysis_options(overrides: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split ``analysis.*`` keys (this module's) from the system description's keys."""
-    sysk, opts = {}, {'analysis.odometer_quantization': 'exact'}
+    """Check the ``analysis.*`` keys of ``overrides`` (this module's).
+
+    They are configuration keys (the schema's ``analysis.*``, which presets set), so they
+    stay in the returned overrides; ``opts`` maps each to ``None``: "the configuration's
+    value" for :func:`land_vehicle_problem`."""
+    sysk, opts = {}, dict.fromkeys(ANALYSIS_KEYS)
     for key, value in overrides.items():
         if key.startswith('analysis.'):
             if key not in ANALYSIS_KEYS:
@@ -228,9 +236,7 @@ def _analysis_options(overrides: Mapping[str, Any]) -> tuple[dict[str, Any], dic
             if value not in ANALYSIS_KEYS[key]:
                 raise ReferenceSystemError(
                     f'{key} must be one of {", ".join(ANALYSIS_KEYS[key])}, got {value!r}')
-            opts[key] = value
-        else:
-            sysk[key] = value
+        sysk[key] = value
     return sysk, opts
 
 
@@ -252,7 +258,7 @@ class RecordedDrive:
     source: str = ''
 
 
-def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str = 'exact',
+def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str | None = None,
                          drive: RecordedDrive | None = None,
                          ) -> tuple[SensitivityProblem, list[str], np.ndarray, list[str]]:
     """The sensitivity problem of a land-vehicle configuration.
@@ -262,9 +268,16 @@ def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str = 'exact',
     units, display_factors, notes)``; outputs ``cross_track``, ``along_track`` (m),
     ``speed`` (m/s), ``heading`` (deg), ``gyro_bias`` (deg/s),
     ``odometer_scale_factor_bias`` (m/pulse), and ``compass_bias`` / ``gps_heading_bias``
-    (deg) when present.
+    (deg) when present. ``quantization`` (``exact`` / ``thesis``) overrides the
+    configuration's ``analysis.odometer_quantization``.
     """
     from lvnav_sim.trajectories import make_trajectory
+
+    if quantization is None:
+        quantization = str(cfg.get('analysis.odometer_quantization', 'exact'))
+    if quantization not in ANALYSIS_KEYS['analysis.odometer_quantization']:
+        raise ReferenceSystemError(f'analysis.odometer_quantization must be one of '
+                                   f'exact, thesis, got {quantization!r}')
 
     if not cfg['gyro.enabled']:
         raise ReferenceSystemError('the Chapter 5 filter needs the rate gyro (gyro.enabled)')
@@ -527,8 +540,11 @@ def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str = 'exact',
             'pulse phase carried as a state (filter.odometer_quantization_model: phase), '
             'substituted after each count.' if phase_substitute else
             'white quantization noise per interval (Eq. 5.28).'),
-        'Gyro entries of Tables A.1-A.3 taken in rad/s; the filter P(0) is lvnav\'s choice '
-        '(filter.initial.*); the reference processes start stationary.',
+        f'Gyro: filter bias psd {cfg["filter.gyro_bias_psd"]:.6g} (rad/s)^2/s, filter noise '
+        f'{cfg["filter.gyro_noise_rms_rad_s"]:.6g} rad/s per step, reference noise '
+        f'{cfg["gyro.noise_rms_rad_s"]:.6g} rad/s per step (the schema reads Tables A.1-A.3: '
+        'docs/validation.md); the filter P(0) is lvnav\'s choice (filter.initial.*); the '
+        'reference processes start stationary.',
     ]
     if drive is not None:
         notes.append(f'Recorded drive {drive.source}: nominal trajectory and measurement '

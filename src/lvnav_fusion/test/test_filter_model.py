@@ -91,7 +91,7 @@ def test_process_noise_equals_van_loan_of_the_full_linearized_model():
     F[0, 2], F[0, 4] = np.sin(th), V * np.cos(th)     # Eq. 5.3
     F[1, 2], F[1, 4] = np.cos(th), -V * np.sin(th)    # Eq. 5.4
     F[2, 3], F[3, 3], F[4, 5] = 1.0, -1.0 / 3.0, -1.0  # Eq. 5.5-5.7
-    cols = [np.eye(n)[:, 3] * 1.0, np.eye(n)[:, 5] * np.sqrt(2.0821e-11)]
+    cols = [np.eye(n)[:, 3] * 1.0, np.eye(n)[:, 5] * np.sqrt(model.gyro_bias.psd)]
     for sl, proc in model.blocks:
         F[sl, sl] = proc.F
         for j in range(proc.G.shape[1]):
@@ -99,7 +99,7 @@ def test_process_noise_equals_van_loan_of_the_full_linearized_model():
             g[sl] = proc.G[:, j]
             cols.append(g)
     Phi_ref, Q_ref = van_loan_discretization(F, np.array(cols).T, dt)
-    Q_ref += (4.71e-4**2) * 0.5 / dt * (B @ B.T)
+    Q_ref += model.gyro_noise_rms_per_period**2 * 0.5 / dt * (B @ B.T)
     np.testing.assert_allclose(Phi, Phi_ref, atol=1e-12)
     np.testing.assert_allclose(Q, Q_ref, rtol=1e-9, atol=1e-15)
     assert np.allclose(Q, Q.T) and np.linalg.eigvalsh(Q).min() > -1e-15
@@ -130,10 +130,10 @@ def test_kinematic_block_equals_van_loan_at_any_step(dt):
     F[1, 2], F[1, 4] = np.cos(th), -7.0 * np.sin(th)
     F[2, 3], F[3, 3], F[4, 5] = 1.0, -1.0 / 3.0, -1.0
     G = np.zeros((6, 2))
-    G[3, 0], G[5, 1] = 1.0, np.sqrt(2.0821e-11)
+    G[3, 0], G[5, 1] = 1.0, np.sqrt(model.gyro_bias.psd)
     Phi_ref, Q_ref = van_loan_discretization(F, G, dt)
     _, _, B = model.transition(x, 0.0, dt)
-    Q_ref = Q_ref + (4.71e-4**2) * 0.5 / dt * (B[:6] @ B[:6].T)
+    Q_ref = Q_ref + model.gyro_noise_rms_per_period**2 * 0.5 / dt * (B[:6] @ B[:6].T)
     np.testing.assert_allclose(Phi[:6, :6], Phi_ref, rtol=1e-12, atol=1e-13)
     # Van Loan itself carries rounding of about eps * |Q| (|Q| ~ 1e2 here)
     np.testing.assert_allclose(Q[:6, :6], Q_ref, rtol=1e-8, atol=1e-13)
@@ -234,7 +234,8 @@ def test_linearize_gives_per_step_matrices_about_a_straight_nominal():
     # Eq. 5.28 with N = V T / S_o = 25 pulses
     assert lin.H_f['odometer'][0][0, lin.index['odo_sf_bias']] == pytest.approx(-25.0)
     assert lin.R_f['odometer'][0, 0] == pytest.approx((0.2 / 3) ** 2)
-    assert lin.Psi_f == pytest.approx(4.71e-4**2)
+    # Table A.3's 4.71e-4 rad/s read as a spectral density: (4.71e-4)^2 / T per sample
+    assert lin.Psi_f == pytest.approx(4.71e-4**2 / 0.5, rel=1e-5)
 
 
 def test_linearize_rejects_a_nominal_that_goes_back_in_time():

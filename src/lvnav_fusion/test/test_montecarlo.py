@@ -71,9 +71,10 @@ def test_with_the_phase_model_linearized_and_ekf_substitute_the_same_pulse_phase
     # Both carry the odometer phase and substitute it after each count (the budget's
     # Step.substitute, FusionCore's NavigationEKF.substitute); without the substitution
     # the linearized run's along-track error differs by ~4 m and its speed by 0.05 m/s.
+    # (the EKF's phase model needs whole pulses: the simulator's counted ones)
     over = {'run.duration_s': 300.0, 'gps.outages': [],
             'filter.odometer_quantization_model': 'phase'}
-    errs = mc.run_seeds('sa-off', [3], [300.0], over)
+    errs = mc.run_seeds('sa-off', [3], [300.0], over, odometer='counted')
     lin, ekf = errs['linearized'][0, 0], errs['ekf'][0, 0]
     plan = mc.build_plan('sa-off', over, [300.0])
     a, v = plan.outputs.index('along_track'), plan.outputs.index('speed')
@@ -133,10 +134,10 @@ def test_ekf_started_at_the_nominal_state_tracks_the_linearized_filter():
 def test_unquantized_odometer_removes_most_of_the_speed_error():
     # Speed is ~98 % quantization in the budget (20 cm/pulse); without it the
     # linearized filter's speed RMS over the same 10 runs drops several-fold (budget:
-    # 0.205 -> 0.022 m/s).
+    # 0.164 -> 0.022 m/s).
     over = {'run.duration_s': 200.0, 'gps.outages': []}
     seeds = range(1, 11)
-    counted = mc.run_seeds('sa-off', seeds, [200.0], over, filters=('linearized',))
+    counted = mc.run_seeds('sa-off', seeds, [200.0], over, filters=('linearized',))  # model
     smooth = mc.run_seeds('sa-off', seeds, [200.0], over, filters=('linearized',),
                           odometer='unquantized')
     i = mc.build_plan('sa-off', over, [200.0]).outputs.index('speed')
@@ -159,3 +160,54 @@ def test_a_time_asked_twice_gets_the_same_errors_twice():
     over = {'run.duration_s': 60.0, 'gps.outages': []}
     errs = mc.run_seeds('sa-off', [1], [30.0, 60.0, 30.0], over, filters=('linearized',))
     np.testing.assert_array_equal(errs['linearized'][0, 0], errs['linearized'][0, 2])
+
+
+def _interval_errors(preset, quantization, seed=4, duration=600.0):
+    """Per-filter-interval odometer errors (pulses) of the 'model' counts of one run."""
+    over = {'run.duration_s': duration, 'gps.outages': [],
+            'analysis.odometer_quantization': quantization}
+    plan = mc.build_plan(preset, over, [duration])
+    chunk = mc._simulate(plan, seed)
+    counts = mc.model_quantized_counts(plan, chunk, seed)
+    o = chunk.odometer
+    phase = np.cumsum(np.diff(o.distance, prepend=o.distance[0]) / o.scale_factor)
+    i = mc._at(o.t, plan.times, 'odometer')
+    return np.diff(counts[i] - phase[i])
+
+
+def test_model_counts_carry_table_a6_white_quantization_for_thesis_presets():
+    # S_o/3 per interval = 1/3 pulse, independent: 1200 intervals, RMS to ~2 %, lag-one
+    # correlation ~0 (its standard error 0.03).
+    e = _interval_errors('sa-off', 'thesis')
+    assert np.sqrt(np.mean(e**2)) == pytest.approx(1.0 / 3.0, rel=0.06)
+    assert abs(np.corrcoef(e[:-1], e[1:])[0, 1]) < 0.12
+
+
+def test_model_counts_carry_independent_pulse_phases_for_the_exact_model():
+    # d_k - d_k-1 with d_k ~ U(0, S_o) independent: RMS 1/sqrt(6) pulse, lag-one -1/2.
+    e = _interval_errors('sa-off', 'exact')
+    assert np.sqrt(np.mean(e**2)) == pytest.approx(6**-0.5, rel=0.06)
+    assert np.corrcoef(e[:-1], e[1:])[0, 1] == pytest.approx(-0.5, abs=0.08)
+
+
+def test_fine_encoder_describes_the_same_odometer_in_metres():
+    from lvnav_sim.config import load_config
+
+    cfg = load_config('sa-on')
+    M, over = mc.fine_encoder(cfg)
+    assert M == 30
+    fine = cfg.replace(**over)
+    So = cfg['odometer.nominal_scale_factor_m_per_pulse']
+    q = cfg['filter.odometer_quantization_noise_fraction']
+    for a, b in ((q * So, fine['filter.odometer_quantization_noise_fraction']
+                  * fine['odometer.nominal_scale_factor_m_per_pulse']),
+                 (cfg['filter.odometer_speed_error_rate'] * 25,
+                  fine['filter.odometer_speed_error_rate'] * 25 * M)):
+        assert a == pytest.approx(b, rel=1e-12)
+    assert mc.fine_encoder(load_config('odometer-1cm'))[0] == 10
+
+
+def test_ekf_phase_model_with_model_counts_is_refused():
+    with pytest.raises(mc.MonteCarloError, match='needs whole pulses'):
+        mc.run_seeds('sa-off', [1], [10.0], {'run.duration_s': 10.0,
+                                             'filter.odometer_quantization_model': 'phase'})

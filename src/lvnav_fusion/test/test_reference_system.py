@@ -61,10 +61,14 @@ def test_cross_track_error_grows_during_the_outage(baseline):
     assert after > before + 10.0
 
 
-def test_thesis_white_quantization_option_replaces_the_phase_states():
+def test_thesis_white_quantization_is_the_thesis_presets_default_and_exact_an_option():
+    # the thesis presets run Table A.6's white S_o/3; lvnav's pulse counting (two more
+    # reference states) stays reachable with --set analysis.odometer_quantization=exact
     short = {'run.duration_s': 600.0, 'gps.outages': [[400.0, 600.0]]}
-    exact = compute('dgps', short)
-    white = compute('dgps', {**short, 'analysis.odometer_quantization': 'thesis'})
+    exact = compute('dgps', {**short, 'analysis.odometer_quantization': 'exact'})
+    white = compute('dgps', short)
+    assert any('Table A.6' in n for n in white.system.notes)
+    assert any('pulse counting' in n for n in exact.system.notes)
     n_exact = exact.system.problem.P_r0.shape[1]
     n_white = white.system.problem.P_r0.shape[1]
     assert n_exact == n_white + 2
@@ -78,7 +82,8 @@ def test_thesis_white_quantization_option_replaces_the_phase_states():
 def test_phase_filter_budget_sums_and_beats_the_white_filter_on_speed():
     # the reference counts pulses (exact quantization); the filter that carries the phase
     # is the better match, so its speed error is smaller; cross-track does not change
-    short = {'run.duration_s': 600.0, 'gps.outages': [[400.0, 600.0]]}
+    short = {'run.duration_s': 600.0, 'gps.outages': [[400.0, 600.0]],
+             'analysis.odometer_quantization': 'exact'}
     white = compute('sa-off', short)
     phase = compute('sa-off', {**short, 'filter.odometer_quantization_model': 'phase'})
     res = phase.result

@@ -9,7 +9,10 @@ def test_defaults_hold_the_appendix_a_values():
     cfg = load_config()
     assert cfg['gyro.noise_rms_rad_s'] == pytest.approx(4.71e-4)
     assert cfg['gps.sa_on.psd'] == pytest.approx(7.63e-3)
-    assert cfg['filter.gyro_bias_psd'] == pytest.approx(2.0821e-11)
+    # Table A.1's 2.0821e-11 read as V^2/s (x K_T^2), Table A.3's 4.71e-4 as a psd in
+    # rad^2/s (per-sample RMS / sqrt(T)): the schema's reading, docs/validation.md
+    assert cfg['filter.gyro_bias_psd'] == pytest.approx(2.0821e-11 * 0.7854**2, rel=1e-5)
+    assert cfg['filter.gyro_noise_rms_rad_s'] == pytest.approx(4.71e-4 / 0.5**0.5, rel=1e-5)
     assert cfg['odometer.nominal_scale_factor_m_per_pulse'] == pytest.approx(0.20)
 
 

@@ -1,3 +1,5 @@
 description: 'Thesis Section 6.4.1, Figure 6.9: baseline (SA on) plus a fluxgate compass without magnetic disturbances (0 deg RMS); GPS fixes denied from 1300 s.'
 gps: {mode: sa_on, outages: [[1300.0, 1500.0]]}
 compass: {enabled: true, disturbance_psd: 0.0}
+# the thesis reference model of odometer quantization (Table A.6); lvnav pulse counting: --set analysis.odometer_quantization=exact
+analysis: {odometer_quantization: thesis}

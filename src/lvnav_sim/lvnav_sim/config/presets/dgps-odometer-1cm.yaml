@@ -2,3 +2,5 @@ description: 'Thesis Section 6.6, Figure 6.12: DGPS baseline with a 1 cm/pulse o
 run: {duration_s: 1000.0}
 gps: {mode: dgps, outages: [[800.0, 1000.0]]}
 odometer: {nominal_scale_factor_m_per_pulse: 0.01}
+# the thesis reference model of odometer quantization (Table A.6); lvnav pulse counting: --set analysis.odometer_quantization=exact
+analysis: {odometer_quantization: thesis}

@@ -2,3 +2,5 @@ description: 'Thesis Section 6.4.2, Figure 6.10: baseline (SA on) plus a two-ant
 run: {duration_s: 1000.0}
 gps: {mode: sa_on, outages: [[800.0, 1000.0]]}
 gps_heading: {enabled: true}
+# the thesis reference model of odometer quantization (Table A.6); lvnav pulse counting: --set analysis.odometer_quantization=exact
+analysis: {odometer_quantization: thesis}

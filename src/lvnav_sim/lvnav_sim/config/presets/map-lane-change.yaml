@@ -3,3 +3,5 @@ run: {duration_s: 500.0}
 trajectory: {kind: lane_change, lane_change_start_s: 150.0, lane_change_duration_s: 10.0, lane_change_offset_m: 3.0}
 gps: {mode: sa_on, outages: []}
 map_matching: {enabled: true}
+# the thesis reference model of odometer quantization (Table A.6); lvnav pulse counting: --set analysis.odometer_quantization=exact
+analysis: {odometer_quantization: thesis}

@@ -3,3 +3,5 @@ run: {duration_s: 600.0}
 trajectory: {kind: wander, wander_amplitude_m: 0.3, wander_period_s: 36.0}
 gps: {mode: sa_on, outages: []}
 map_matching: {enabled: true}
+# the thesis reference model of odometer quantization (Table A.6); lvnav pulse counting: --set analysis.odometer_quantization=exact
+analysis: {odometer_quantization: thesis}

@@ -1,3 +1,5 @@
 description: 'Thesis Section 6.6, Table 6.11: baseline (SA on) with a 10 cm/pulse odometer; outage from 1300 s.'
 gps: {mode: sa_on, outages: [[1300.0, 1500.0]]}
 odometer: {nominal_scale_factor_m_per_pulse: 0.1}
+# the thesis reference model of odometer quantization (Table A.6); lvnav pulse counting: --set analysis.odometer_quantization=exact
+analysis: {odometer_quantization: thesis}

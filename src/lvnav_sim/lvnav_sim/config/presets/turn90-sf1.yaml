@@ -2,3 +2,5 @@ description: 'Thesis Section 6.8, Figure 6.17: baseline (SA on) with a 90-degree
 trajectory: {kind: turn90, turn_start_s: 1000.0, turn_duration_s: 7.0, turn_angle_rad: 1.5708}
 gyro: {scale_factor_error_fraction: 0.01}
 gps: {mode: sa_on, outages: []}
+# the thesis reference model of odometer quantization (Table A.6); lvnav pulse counting: --set analysis.odometer_quantization=exact
+analysis: {odometer_quantization: thesis}
