@@ -24,13 +24,24 @@ Time: every record is applied at its stamp, in stamp order. Records are applied 
 soon as they arrive (no added latency); one arriving out of order, up to
 ``filter.reorder_window_s`` behind the newest stamp, rewinds the filter to just before
 its stamp and replays the later records (the history is kept that long). Rejected and
-counted per kind (``counts``): ``stale`` (older than the window), ``future`` (stamp
-more than ``fusion.max_future_s`` ahead of the caller's ``now``), ``duplicate`` (same
-kind and stamp twice), ``invalid`` (non-finite value, bad covariance), ``backwards``
-(odometer count decreasing), ``implausible`` (odometer speed over 100 m/s), ``gate``
-(innovation test). A record more than ``fusion.reset_jump_s`` older than the newest
-stamp *of the same kind* means the source restarted (a bag looping): the filter resets
-cleanly (per kind, so that topics delivered with some skew do not look like a restart).
+counted per kind (``counts``; every reason: ``input_limits.REASONS``): ``stale`` (older
+than the window), ``future`` (stamp more than ``fusion.max_future_s`` ahead of the
+caller's ``now``), ``duplicate`` (same kind and stamp twice), ``invalid`` (non-finite
+value, bad covariance), ``out_of_range`` / ``implausible`` (beyond the physical limits
+``limits.*``: gyro full scale, vehicle yaw rate and speed; :mod:`input_limits`),
+``backwards`` (odometer count decreasing), ``too_fast`` (a fix, heading or twist speed
+when its input already has ``fusion.max_records_per_period`` records within one sensor
+period ``1 / <sensor>.rate_hz`` of it: a burst), ``gate`` (innovation test).
+:meth:`FusionCore.screen` runs the checks that need no other record (a receiver can
+reject at arrival, before any queue).
+
+A stale record never resets the filter by itself: one far back (more than
+``fusion.reset_jump_s`` behind the newest stamp) is only a restart candidate. The
+source restarted (a bag looping) when such candidates form one sequence (consecutive
+ones less than ``fusion.reset_jump_s`` apart) spanning ``fusion.restart_confirm_s`` of
+their own stamps while no record newer than the newest arrived; then the filter resets
+cleanly and the held candidates are applied from the start. Single bad stamps between
+valid data (stamp 0, 1901, days old) are rejected as ``stale`` and change nothing.
 
 Initialization: the first position fix starts the filter once a heading is known (a
 heading record, or the course between two fixes at least ``fusion.init_distance_m``
@@ -52,6 +63,7 @@ import numpy as np
 from lvnav_fusion.ekf import NavigationEKF
 from lvnav_fusion.filter_model import FilterModel, wrap_angle
 from lvnav_fusion.innovation import Innovation
+from lvnav_fusion.input_limits import InputLimits
 
 __all__ = ['KINDS', 'Estimate', 'FusionCore', 'Measurement', 'PushResult',
            'records_from_simulation', 'run_offline']
@@ -61,7 +73,10 @@ _DIM = {'gyro': 1, 'odometer': 1, 'speed': 1, 'gps': 2, 'compass': 1, 'gps_headi
         'map': 2}
 _COUNT_MODULUS = 2**32
 PULSE_RATE_WEIGHT = 0.1      # smoothing of the pulse rate used as N in Eq. 5.28
-_MAX_SPEED_M_S = 100.0
+_MAX_RESTART_HELD = 10_000   # restart candidates held at most (a flood of bad stamps)
+# measurement kinds limited to their sensor's rate (too_fast), and that sensor's key
+_RATE_OF = {'gps': 'gps', 'compass': 'compass', 'gps_heading': 'gps_heading',
+            'speed': 'odometer'}
 
 
 @dataclass(frozen=True)
@@ -152,6 +167,12 @@ class FusionCore:
         self.window_s = float(cfg['filter.reorder_window_s'])
         self.reset_jump_s = float(cfg['fusion.reset_jump_s'])
         self.max_future_s = float(cfg['fusion.max_future_s'])
+        self.restart_confirm_s = float(cfg['fusion.restart_confirm_s'])
+        self.limits = InputLimits.from_config(cfg)
+        self.burst_n = int(cfg['fusion.max_records_per_period'])
+        self.period_s = {kind: 1.0 / float(cfg[f'{sensor}.rate_hz'])
+                         for kind, sensor in _RATE_OF.items()}
+        self._seen: dict[str, deque[float]] = {}      # the latest stamps of each input
         self.init_distance_m = float(cfg['fusion.init_distance_m'])
         self.scale_m = float(cfg['odometer.nominal_scale_factor_m_per_pulse'])
         self.odometer_interval_s = float(cfg['run.filter_period_s'])
@@ -162,7 +183,9 @@ class FusionCore:
         self._held: set[tuple[str, float]] = set()      # (kind, stamp) in the history
         self._aux = _Aux()
         self._newest: float | None = None
-        self._last_stamp: dict[str, float] = {}
+        self._restart: deque[tuple[Measurement, float | None]] = deque(
+            maxlen=_MAX_RESTART_HELD)
+        self._restart_span = (0.0, 0.0)     # stamps of the held candidates, min and max
 
     # -- public API ----------------------------------------------------------------------
     @property
@@ -184,33 +207,42 @@ class FusionCore:
         return Estimate(float(self._aux.t), self.ekf.x.copy(), self.ekf.P.copy(),
                         self.model.names, self._aux.omega, self.model.gps_mode)
 
+    def screen(self, meas: Measurement, now: float | None = None) -> str:
+        """``''`` or the reason to reject a record, from the checks that need no other
+        record: kind, finite stamp, ``future`` against the receiver clock ``now``, value
+        and covariance, physical limits (``out_of_range``, ``implausible``)."""
+        if meas.kind not in _DIM or not math.isfinite(meas.stamp):
+            return 'invalid'
+        if now is not None and meas.stamp > now + self.max_future_s:
+            return 'future'
+        return _check_record(meas) or self.limits.check(meas.kind, float(meas.value[0]))
+
+    def reject(self, kind: str, reason: str) -> PushResult:
+        """Count a record of ``kind`` rejected for ``reason`` (by :meth:`screen` or by
+        an adapter) without applying it."""
+        return self._reject(kind, reason)
+
     def push(self, meas: Measurement, now: float | None = None) -> PushResult:
         """Apply one record (``now``: the receiver's clock, for the future-stamp check)."""
         kind = meas.kind
-        if kind not in _DIM:
-            return self._reject(kind, 'invalid')
-        stamp = meas.stamp
-        if not np.isfinite(stamp):
-            return self._reject(kind, 'invalid')
-        if now is not None and stamp > now + self.max_future_s:
-            return self._reject(kind, 'future')
-        problem = _check_record(meas)
+        problem = self.screen(meas, now)
         if problem:
             return self._reject(kind, problem)
-        last = self._last_stamp.get(kind)
-        if last is not None and stamp < last - self.reset_jump_s:
-            self.reset()                 # this input went back in time: a restart
+        stamp = meas.stamp
         newest = self._newest
         if newest is not None and stamp < newest - self.window_s:
-            return self._reject(kind, 'stale')
+            return self._stale(meas, now)
         if (kind, stamp) in self._held:
             return self._reject(kind, 'duplicate')
+        if self._too_fast(kind, stamp):
+            return self._reject(kind, 'too_fast')
         if newest is None or stamp >= newest:
+            if newest is None or stamp > newest:
+                self._restart.clear()           # the data clock goes on: no restart
             result = self._apply_new(meas)
         else:
             result = self._insert_late(meas)
         self._newest = max(stamp, newest if newest is not None else stamp)
-        self._last_stamp[kind] = max(stamp, self._last_stamp.get(kind, stamp))
         self._trim()
         return result
 
@@ -225,7 +257,8 @@ class FusionCore:
         self.ekf.reset()
         self._aux = _Aux()
         self._newest = None
-        self._last_stamp = {}
+        self._restart.clear()
+        self._seen.clear()
         self.resets += 1
 
     def summary(self) -> dict[str, Any]:
@@ -237,6 +270,45 @@ class FusionCore:
         return out
 
     # -- ordering ------------------------------------------------------------------------
+    def _too_fast(self, kind: str, stamp: float) -> bool:
+        """Whether the input already has ``fusion.max_records_per_period`` records
+        (accepted or not) within one sensor period of this stamp: a burst. Each update
+        counts as independent information; a thousand copies of one fix in a second would
+        make the filter sure of a position the vehicle has left."""
+        period = self.period_s.get(kind)
+        if period is None or self.burst_n <= 0:
+            return False
+        seen = self._seen.get(kind)
+        if seen is None:
+            seen = self._seen[kind] = deque(maxlen=self.burst_n)
+        burst = len(seen) == self.burst_n and all(abs(stamp - s) < period for s in seen)
+        seen.append(stamp)
+        return burst
+
+    def _stale(self, meas: Measurement, now: float | None) -> PushResult:
+        """Reject a record behind the window; one far behind is a restart candidate, and
+        enough of them in one sequence confirm a restart (module docstring)."""
+        result = self._reject(meas.kind, 'stale')
+        if meas.stamp >= self._newest - self.reset_jump_s:
+            return result                                   # late, not a restart
+        held = self._restart
+        if held and abs(meas.stamp - held[-1][0].stamp) > self.reset_jump_s:
+            held.clear()              # not the sequence held so far: a bad stamp, again
+        if not held:
+            self._restart_span = (meas.stamp, meas.stamp)
+        held.append((meas, now))
+        lo, hi = self._restart_span
+        lo, hi = min(lo, meas.stamp), max(hi, meas.stamp)
+        self._restart_span = (lo, hi)
+        if hi - lo < self.restart_confirm_s:
+            return result
+        records = list(held)
+        self.reset()
+        for m, t in records:          # they were counted stale: apply them afresh
+            self._count(m.kind, PushResult(False, 'stale'), -1)
+            result = self.push(m, t)
+        return result
+
     def _snapshot(self, meas: Measurement) -> _Entry:
         return _Entry(meas, self.ekf.get_state(), self._aux.copy())
 
@@ -325,7 +397,7 @@ class FusionCore:
         if delta > _COUNT_MODULUS // 2:
             self._rereference(count, meas.stamp)               # re-reference after the fault
             return PushResult(False, 'backwards')
-        if interval <= 0.0 or delta * self.scale_m > _MAX_SPEED_M_S * interval:
+        if self.limits.check_distance(delta * self.scale_m, interval):
             self._rereference(count, meas.stamp)
             return PushResult(False, 'implausible')
         if aux.initialized and interval < self.odometer_interval_s - 1e-6:

@@ -18,8 +18,14 @@ Inputs (which ones: configuration ``fusion.*``, see :func:`input_topics`):
   (``datum.*``, exact WGS-84);
 - heading ``sensor_msgs/Imu`` orientation (``orientation_covariance[0] == -1``: none):
   thesis heading ``pi/2 - yaw``;
-- map-matched ``geometry_msgs/PoseWithCovarianceStamped``: x, y and the 2x2 position
-  block of its covariance (must be symmetric positive definite).
+- map-matched ``geometry_msgs/PoseWithCovarianceStamped`` in frame ``map`` (any other
+  ``frame_id``: ``wrong_frame``): x, y and the 2x2 position block of its covariance
+  (must be symmetric positive definite).
+
+Covariances (an ``Imu`` angular velocity's too, unless marked absent) must be finite,
+symmetric and without negative variances (``bad_covariance``). The physical limits of
+the values (gyro full scale, vehicle speed and yaw rate) are checked by the core
+(``FusionCore.screen``, :mod:`lvnav_fusion.input_limits`).
 
 Every refusal raises :class:`lvnav_fusion.errors.InputRejectedError` with a reason.
 
@@ -66,6 +72,7 @@ __all__ = [
 ODOMETRY_TOPIC = '/lvnav/fusion/odometry'
 SENSOR_ERRORS_TOPIC = '/lvnav/fusion/sensor_errors'
 DIAGNOSTICS_TOPIC = '/diagnostics'
+MAP_FRAME = 'map'           # the frame of the filter's position (ENU at the datum)
 
 
 @lru_cache(maxsize=1)
@@ -159,8 +166,10 @@ def to_measurement(kind: str, msg: Any, cfg: Mapping[str, Any],
         _finite(kind, volts)
         return Measurement.of('gyro', t, gyro_rate_from_volts(volts, cfg))
     if kind == 'gyro_imu':
-        if float(msg.angular_velocity_covariance[0]) == -1.0:
+        cov3 = np.asarray(msg.angular_velocity_covariance, dtype=float).reshape(3, 3)
+        if cov3[0, 0] == -1.0:
             raise InputRejectedError('invalid', 'imu: angular_velocity marked absent (-1)')
+        _check_cov('imu angular velocity', cov3)
         axis = cfg['fusion.gyro.imu_axis']
         z = float(getattr(msg.angular_velocity, axis[-1])) * (-1.0 if axis[0] == '-' else 1.0)
         _finite(kind, z)
@@ -200,6 +209,9 @@ def to_measurement(kind: str, msg: Any, cfg: Mapping[str, Any],
         use = cfg['fusion.heading.covariance'] == 'message' and cov3[2, 2] > 0.0
         return Measurement.of(kind, t, heading, [[cov3[2, 2]]] if use else None)
     if kind == 'map':
+        if msg.header.frame_id != MAP_FRAME:
+            raise InputRejectedError('wrong_frame', f'map pose: frame {msg.header.frame_id!r}, '
+                                     f'expected {MAP_FRAME!r}')
         p = msg.pose.pose.position
         _finite(kind, p.x, p.y)
         cov6 = np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6)
@@ -255,7 +267,7 @@ def odometry_message(est: Estimate, t_ns: int | None = None) -> Any:
     Vec, Quat, Pt = (T['geometry_msgs/msg/Vector3'], T['geometry_msgs/msg/Quaternion'],
                      T['geometry_msgs/msg/Point'])
     return T['nav_msgs/msg/Odometry'](
-        header=_header(t_ns, 'map'), child_frame_id='base_link',
+        header=_header(t_ns, MAP_FRAME), child_frame_id='base_link',
         pose=T['geometry_msgs/msg/PoseWithCovariance'](
             pose=T['geometry_msgs/msg/Pose'](
                 position=Pt(x=est.get('px'), y=est.get('py'), z=0.0),

@@ -76,6 +76,19 @@ __all__ = ['EkfNode', 'main']
 NEXT_STAMP_FRACTION = 0.98  # of a kind's period: when its next stamp can come at the earliest
 _KIND_OF = {'gyro_volts': 'gyro', 'gyro_imu': 'gyro'}
 _NODE_ONLY = ('input_reliability', 'input_merge_max_wait_s', 'input_flush_idle_s')
+# node parameters (s): default and allowed range, checked at start (ConfigError: exit 2)
+NODE_RANGES = {'input_merge_max_wait_s': (2.0, 0.01, 3600.0),
+               'input_flush_idle_s': (0.5, 0.01, 60.0)}
+
+
+def node_parameter(overrides: dict[str, Any], name: str) -> float:
+    """Pop the node parameter ``name`` (seconds) from ``overrides``; ConfigError naming it
+    and its range when it is out of range."""
+    default, low, high = NODE_RANGES[name]
+    value = float(overrides.pop(name, default))
+    if not low <= value <= high:          # NaN fails too
+        raise ConfigError(f'{name}: {value!r} is out of range; must be in [{low:g}, {high:g}] s')
+    return value
 
 
 def _msg_class(msgtype: str) -> Any:
@@ -95,8 +108,8 @@ class EkfNode(Node):
         overrides = {name: p.value for name, p in
                      getattr(self, '_parameter_overrides', {}).items()}
         reliability = str(overrides.pop('input_reliability', 'reliable'))
-        self.merge_max_wait_s = float(overrides.pop('input_merge_max_wait_s', 2.0))
-        self.flush_idle_s = float(overrides.pop('input_flush_idle_s', 0.5))
+        self.merge_max_wait_s = node_parameter(overrides, 'input_merge_max_wait_s')
+        self.flush_idle_s = node_parameter(overrides, 'input_flush_idle_s')
         if reliability not in ('reliable', 'best_effort'):
             raise ConfigError(f'input_reliability: {reliability!r} is not reliable or '
                               'best_effort')
@@ -109,6 +122,7 @@ class EkfNode(Node):
         self.latest_by_kind: dict[str, float] = {}
         self.period_by_kind: dict[str, float] = {}
         self.seq = itertools.count()
+        self.resets_seen = 0
         self.last_input_wall = time.monotonic()
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
@@ -154,22 +168,19 @@ class EkfNode(Node):
         except Exception as exc:  # a message that does not even decode
             self._count_rejection(name, 'undecodable', f'{name}: {exc}')
             return
-        stamp = float(meas.stamp)
         now = self._now_s()
-        last = self.latest_by_kind.get(name)
-        if last is not None and stamp < last - float(self.cfg['fusion.reset_jump_s']):
-            self.latest_by_kind.clear()  # a jump back (a bag restarting): merge afresh
-            self.period_by_kind.clear()
-        if np.isfinite(stamp) and not (now > 0 and stamp > now + 1.0):  # not a future stamp
-            self._note_stamp(name, stamp)
-        heapq.heappush(self.pending, (stamp if np.isfinite(stamp) else -np.inf,
-                                      next(self.seq), name, meas, start))
+        reason = self.core.screen(meas, now if now > 0 else None)
+        if reason:       # future stamps, limits, ...: counted now, never queued
+            self._count_rejection(name, reason, f'{name} at {meas.stamp:.3f} s: {reason}')
+            return
+        self._note_stamp(name, meas.stamp)
+        heapq.heappush(self.pending, (meas.stamp, next(self.seq), name, meas, start))
         self._drain(self._merge_horizon(), now)
 
     def _note_stamp(self, name: str, stamp: float) -> None:
         last = self.latest_by_kind.get(name)
-        if last is not None and stamp > last:
-            step = stamp - last
+        if last is not None and last < stamp <= last + self.merge_max_wait_s:
+            step = stamp - last           # (a longer step is silence, or a bad stamp)
             old = self.period_by_kind.get(name)
             self.period_by_kind[name] = step if old is None else 0.9 * old + 0.1 * step
         self.latest_by_kind[name] = stamp if last is None else max(last, stamp)
@@ -211,6 +222,10 @@ class EkfNode(Node):
         if not result.accepted and result.reason not in ('waiting_for_heading',):
             self._log_rejection(name, result.reason, f'{name} at {meas.stamp:.3f} s: '
                                 f'{result.reason}')
+        if self.core.resets != self.resets_seen:     # the source restarted: merge afresh
+            self.resets_seen = self.core.resets
+            self.latest_by_kind.clear()
+            self.period_by_kind.clear()
 
     def _publish_estimate(self, arrival: float, update: bool) -> None:
         """Publish the estimate; latency is counted from the last input's arrival."""
@@ -236,9 +251,7 @@ class EkfNode(Node):
             self.get_logger().info(f'datum at the first fix: {lat:.7f}, {lon:.7f}, {alt:.1f}')
 
     def _count_rejection(self, name: str, reason: str, text: str) -> None:
-        c = self.core.counts.setdefault(name, {'accepted': 0, 'rejected': 0})
-        c['rejected'] += 1
-        c[f'rejected_{reason}'] = c.get(f'rejected_{reason}', 0) + 1
+        self.core.reject(name, reason)
         self._log_rejection(name, reason, text)
 
     def _log_rejection(self, name: str, reason: str, text: str) -> None:

@@ -137,6 +137,13 @@ filter.reorder_window_s: {type: float, unit: s, default: 0.2, min: 0.0, max: 10.
 # --- the error budget's reference (lvnav_fusion.reference_system; the simulator always counts pulses) ---
 analysis.odometer_quantization: {type: enum, values: [exact, thesis], default: exact, source: 'Section 3.4, Eq. 3.22-3.25 (exact); Table A.6 (thesis)', doc: 'odometer quantization of the budget reference: exact = pulse counting, D_meas - D_true = d_k - d_k-1 with d_k ~ U(0, S_o) independent per sample (correlated intervals, telescoping; lvnav, the default for non-thesis presets and recorded drives); thesis = Table A.6 white noise of RMS S_o/3 per interval (the thesis reference system; every thesis preset sets it)'}
 
+# --- input limits: the physical range of every input (lvnav_fusion; docs/input_limits.md)
+limits.gyro_full_scale_rad_s: {type: float, unit: rad/s, default: 1.5708, min: 0.01, max: 100.0, source: Section 3.2, doc: 'full-scale range of the rate gyro (Gyrostar, Gyrochip: 90 deg/s); a sample beyond +-this (volts via the nominal scale factor and null voltage, Eq. 3.3, or an Imu rate) is rejected as out_of_range and the last good rate stays held'}
+limits.max_yaw_rate_rad_s: {type: float, unit: rad/s, default: 1.5, min: 0.01, max: 100.0, doc: 'lvnav choice: the largest yaw rate of the vehicle; a gyro sample within full scale but beyond this is rejected as implausible (route following in the simulator reaches sqrt(a_lat / r) = 1.41 rad/s at its tightest 1 m corner)'}
+limits.max_speed_m_s: {type: float, unit: m/s, default: 100.0, min: 0.1, max: 1000.0, doc: 'the largest speed of the vehicle; an odometer distance over its interval or a twist speed beyond this is rejected as implausible'}
+fusion.max_records_per_period: {type: int, default: 2, min: 0, max: 1000, doc: 'a fix, heading or twist speed is rejected as too_fast when its input already has this many records (accepted or not) within one sensor period (1 / gps.rate_hz, compass.rate_hz, gps_heading.rate_hz, odometer.rate_hz) of it: a burst (each update counts as independent information); a stream up to about twice its configured rate passes; 0 disables'}
+fusion.restart_confirm_s: {type: float, unit: s, default: 1.0, min: 0.0, max: 1.0e4, doc: 'records more than fusion.reset_jump_s behind the newest stamp are stale; the filter resets (the source restarted, a bag looping) only when such records span this much of their own time while no newer record arrives'}
+
 # --- the fusion node / offline fusion (lvnav_fusion: inputs, time handling) -----------
 fusion.gyro.source: {type: enum, values: [volts, imu], default: volts, doc: 'heading-rate input: raw gyro volts (geometry_msgs/Vector3Stamped, Eq. 3.3) or sensor_msgs/Imu angular_velocity.z (CCW+, REP-103); gyro.enabled false: none'}
 fusion.gyro.topic: {type: str, default: /lvnav/gyro/volts, doc: topic of the heading-rate input}
@@ -151,7 +158,7 @@ fusion.heading.covariance: {type: enum, values: [model, message], default: model
 fusion.speed.covariance: {type: enum, values: [model, message], default: message, doc: 'R of a twist speed: filter.speed_noise_rms_m_s or the message twist covariance (when positive)'}
 fusion.mapmatch.topic: {type: str, default: /lvnav/mapmatch/pose, doc: 'geometry_msgs/PoseWithCovarianceStamped map-matched position (map_matching.enabled); its covariance is used'}
 fusion.datum: {type: enum, values: [config, first_fix], default: config, doc: 'ENU origin of the map frame: datum.* or the first valid fix (fusing a bag from elsewhere)'}
-fusion.reset_jump_s: {type: float, unit: s, default: 3.0, min: 0.0, max: 1.0e6, doc: 'a record this much older than the newest stamp means the source restarted: the filter resets'}
+fusion.reset_jump_s: {type: float, unit: s, default: 3.0, min: 0.0, max: 1.0e6, doc: 'a record this much older than the newest stamp may mean the source restarted (a bag looping): the filter resets if fusion.restart_confirm_s confirms it, else the record is stale'}
 fusion.max_future_s: {type: float, unit: s, default: 0.5, min: 0.0, max: 1.0e6, doc: 'records stamped more than this ahead of the receiver clock are rejected (future)'}
 fusion.init_distance_m: {type: float, unit: m, default: 10.0, min: 0.1, max: 1.0e4, doc: 'without a heading sensor the filter starts from the course between two fixes this far apart'}
 fusion.output_period_s: {type: float, unit: s, default: 0.1, min: 0.0, max: 60.0, doc: 'offline fusion writes an estimate this often (filter time); 0: after every input'}

@@ -1,0 +1,441 @@
+"""ekf_node against what real buses send (issue 17): a short simulated drive replayed on
+the wall clock (stamps = the wall time of sending) into ekf_node in its own process, with
+malformed messages from the test's publisher between the valid ones; the estimate must
+stay sane, every bad message must be counted on ``/diagnostics``, and no estimate may be
+stamped off the accepted data clock."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from lvnav_sim.testing import launch, stop, wait_until
+
+pytestmark = pytest.mark.ros
+
+RELIABLE_DEPTH = 1000
+DRIVE_S = 14.0
+BAD_FROM_S = 4.0          # malformed messages start once the filter has settled
+DAY_S = 86400.0
+SANE_POSITION_M = 10.0    # the valid drive alone: ~2 m, ~5 deg (the turn, compass noise)
+SANE_HEADING_DEG = 15.0
+
+
+def _restamp(data: bytes, t: float) -> bytes:
+    """CDR bytes with the header stamp (first field: bytes 4-12) set to ``t`` seconds."""
+    sec, nsec = divmod(round(t * 1e9), 10**9)
+    return data[:4] + int(sec).to_bytes(4, 'little', signed=True) + \
+        int(nsec).to_bytes(4, 'little') + data[12:]
+
+
+def _stamp_of(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _set_stamp(msg, t: float) -> None:
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(t * 1e9), 10**9)
+
+
+def _counts(diag) -> dict[str, dict[str, str]]:
+    out = {}
+    for st in diag.status:
+        if st.name.startswith('ekf_node: input '):
+            out[st.name[len('ekf_node: input '):]] = {kv.key: kv.value for kv in st.values}
+        if st.name == 'ekf_node: filter':
+            out['filter'] = {kv.key: kv.value for kv in st.values}
+    return out
+
+
+@dataclass
+class Event:
+    """One message to send ``t`` s after the drive's start: ``topic`` and ``make(t0)``
+    returning CDR bytes or an rclpy message (``t0``: the wall time of the drive's start)."""
+
+    t: float
+    topic: str
+    make: Callable[[float], Any]
+    bad: bool = False
+
+
+@dataclass
+class Drive:
+    """A simulated drive, its valid messages and the outcome of replaying it."""
+
+    cfg: Any
+    truth: Any
+    valid: list[tuple[float, str, bytes]]            # (t s, topic, CDR)
+    types: dict[str, Any]
+    t0: float = 0.0
+    estimates: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    diags: list[tuple[float, dict]] = field(default_factory=list)   # (wall, counts)
+    sent_bad: int = 0
+    log: str = ''
+
+    def truth_at(self, t_rel: float) -> tuple[float, float, float]:
+        tr = self.truth
+        return (float(np.interp(t_rel, tr.t, tr.x)), float(np.interp(t_rel, tr.t, tr.y)),
+                float(np.interp(t_rel, tr.t, tr.heading)))
+
+    def errors(self, after_s: float = BAD_FROM_S) -> tuple[float, float]:
+        """Largest position (m) and heading (deg) error of the estimates stamped after
+        ``after_s`` into the drive."""
+        pos, head = 0.0, 0.0
+        for t, x, y, theta, _ in self.estimates:
+            rel = t - self.t0
+            if rel < after_s or rel > self.truth.t[-1]:
+                continue
+            tx, ty, th = self.truth_at(rel)
+            pos = max(pos, math.hypot(x - tx, y - ty))
+            d = (theta - th + math.pi) % (2 * math.pi) - math.pi
+            head = max(head, abs(math.degrees(d)))
+        return pos, head
+
+    def off_clock(self, slack_s: float = 1.0) -> list[float]:
+        """Estimate stamps outside the drive's data clock [t0, t0 + duration + slack]."""
+        end = self.t0 + float(self.truth.t[-1]) + slack_s
+        return [t - self.t0 for t, *_ in self.estimates if not self.t0 - 1e-6 <= t <= end]
+
+    def last_counts(self) -> dict:
+        return self.diags[-1][1] if self.diags else {}
+
+
+def simulate_drive(**overrides: Any) -> Drive:
+    """A seeded drive with a 90-degree turn in the middle: DGPS fixes (so that a valid
+    run stays within a few metres), gyro volts, odometer pulses, compass."""
+    from lvnav_sim.config import load_config
+    from lvnav_sim.ros_adapters import encode_chunk, merge_time_order
+    from lvnav_sim.simulation import Simulator
+
+    base = {'run.duration_s': DRIVE_S, 'run.seed': 7, 'gps.mode': 'dgps', 'gps.outages': [],
+            'compass.enabled': True, 'compass.disturbance_psd': 0.0,
+            'trajectory.kind': 'turn90', 'trajectory.turn_start_s': 6.0,
+            'trajectory.turn_duration_s': 4.0}
+    base.update(overrides)
+    cfg = load_config(overrides=base)
+    sim = Simulator(cfg)
+    chunk = sim.advance(DRIVE_S)
+    streams = encode_chunk(chunk, sim)
+    types = {s.topic: s.msgtype for s in streams}
+    from lvnav_fusion.ros_adapters import input_topics
+
+    wanted = input_topics(cfg)
+    valid = [(t_ns * 1e-9, topic, data) for t_ns, topic, data in merge_time_order(streams)
+             if topic in wanted]
+    return Drive(cfg, chunk.truth, valid, {t: types[t] for t in wanted if t in types})
+
+
+def _msg_class(msgtype: str):
+    pkg, _, name = msgtype.split('/')
+    module = __import__(f'{pkg}.msg', fromlist=[name])
+    return getattr(module, name)
+
+
+def replay(drive: Drive, ros_context, tmp_path, bad: list[Event], node_args=(),
+           settle: Callable[[Drive], bool] | None = None, name='probe') -> Drive:
+    """Start ekf_node, send the drive's valid messages and ``bad`` at their times on the
+    wall clock (each stamped ``t0 + t``), collect the estimates and diagnostics; after the
+    drive wait (up to 20 s) until ``settle(drive)``; stop the node."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from lvnav_sim.frames import heading_from_quaternion
+
+    node = Node(f'{name}_ekf_bad_input', context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    qos = QoSProfile(depth=RELIABLE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+    pubs = {topic: node.create_publisher(_msg_class(mt), topic, qos)
+            for topic, mt in drive.types.items()}
+    for ev in bad:
+        if ev.topic not in pubs:
+            pubs[ev.topic] = node.create_publisher(type(ev.make(0.0)), ev.topic, qos)
+
+    def on_odom(m):
+        q = m.pose.pose.orientation
+        drive.estimates.append((_stamp_of(m), m.pose.pose.position.x, m.pose.pose.position.y,
+                                float(heading_from_quaternion(q.x, q.y, q.z, q.w)),
+                                time.time()))
+
+    node.create_subscription(Odometry, '/lvnav/fusion/odometry', on_odom, 1000)
+    node.create_subscription(DiagnosticArray, '/diagnostics',
+                             lambda m: drive.diags.append((time.time(), _counts(m))), 100)
+    log_path = tmp_path / 'ekf.log'
+    proc = launch('lvnav_fusion', 'ekf_node', log_path=log_path,
+                  ros_args=[*_ros_params(drive.cfg), *node_args])
+    spin = lambda: ex.spin_once(timeout_sec=0.01)  # noqa: E731
+    try:
+        ok = wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values())
+                        and node.count_publishers('/diagnostics') >= 1, 30.0, spin=spin)
+        assert ok, log_path.read_text(errors='replace')
+        events = [Event(t, topic, (lambda t0, d=data, t=t: _restamp(d, t0 + t)))
+                  for t, topic, data in drive.valid] + bad
+        events.sort(key=lambda e: e.t)            # stable: a bad one after the valid one
+        drive.t0 = t0 = time.time() + 0.5
+        for ev in events:
+            while (wait := t0 + ev.t - time.time()) > 0:
+                ex.spin_once(timeout_sec=min(wait, 0.005))
+            pubs[ev.topic].publish(ev.make(t0))
+            drive.sent_bad += ev.bad
+        if settle is not None:
+            wait_until(lambda: settle(drive), 20.0, spin=spin)
+        for _ in range(20):
+            spin()
+        assert proc.poll() is None, 'ekf_node died:\n' + log_path.read_text(errors='replace')
+    finally:
+        stop(proc)
+        ex.shutdown()
+        node.destroy_node()
+        drive.log = log_path.read_text(errors='replace')
+    return drive
+
+
+def _ros_params(cfg) -> list[str]:
+    """The drive's sensor set as ekf_node parameters (the node's defaults otherwise)."""
+    keys = ('compass.enabled', 'gps.mode', 'fusion.gyro.source', 'fusion.gyro.topic',
+            'map_matching.enabled', 'run.seed')
+    out = []
+    for k in keys:
+        v = cfg[k]
+        out += ['-p', f'{k}:={str(v).lower() if isinstance(v, bool) else v}']
+    return out
+
+
+def copies(drive: Drive, topic: str, every: int, stamp: Callable[[float, float], float],
+           change: Callable[[Any, int], None] | None = None, offset_s: float = 0.002,
+           from_s: float = BAD_FROM_S) -> list[Event]:
+    """A malformed copy after every ``every``-th valid message of ``topic`` from
+    ``from_s`` on: ``stamp(t0, t)`` gives its stamp (s), ``change(msg, k)`` edits the k-th."""
+    from rclpy.serialization import deserialize_message
+
+    cls = _msg_class(drive.types[topic])
+    out = []
+    mine = [(t, d) for t, tp, d in drive.valid if tp == topic and t >= from_s]
+    for k, (t, data) in enumerate(mine[::every]):
+        def make(t0, t=t, data=data, k=k):
+            msg = deserialize_message(bytes(data), cls)
+            if change is not None:
+                change(msg, k)
+            _set_stamp(msg, stamp(t0, t))
+            return msg
+        out.append(Event(t + offset_s, topic, make, bad=True))
+    return out
+
+
+def counted(drive: Drive, kind: str, reason: str) -> int:
+    return int(drive.last_counts().get(kind, {}).get(f'rejected_{reason}', 0))
+
+
+# --------------------------------------------------------------------------- the control
+def test_the_valid_drive_alone_stays_sane_and_on_the_clock(ros_context, tmp_path):
+    drive = replay(simulate_drive(), ros_context, tmp_path, [], name='control')
+    pos, head = drive.errors()
+    assert len(drive.estimates) > 100, drive.log
+    assert pos < SANE_POSITION_M and head < SANE_HEADING_DEG, (pos, head)
+    assert not drive.off_clock()
+    assert drive.last_counts()['filter']['resets'] == '0'
+
+
+def _assert_sane(drive: Drive) -> None:
+    pos, head = drive.errors()
+    assert pos < SANE_POSITION_M and head < SANE_HEADING_DEG, \
+        f'position error {pos:.1f} m, heading error {head:.1f} deg; ' \
+        f'counts {drive.last_counts()}\n{drive.log[-3000:]}'
+    assert not drive.off_clock(), f'estimates off the data clock at {drive.off_clock()[:5]}'
+
+
+# ---------------------------------------------------------------- 1. absurd gyro input
+ABSURD_VOLTS = (1e300, 1e12, 1e6, -1e6, 50.0)
+
+
+def test_absurd_gyro_volts_are_rejected_counted_and_the_heading_stays_sane(
+        ros_context, tmp_path):
+    drive = simulate_drive()
+
+    def absurd(msg, k):
+        msg.vector.z = ABSURD_VOLTS[k % len(ABSURD_VOLTS)]
+
+    bad = copies(drive, '/lvnav/gyro/volts', 3, lambda t0, t: t0 + t + 0.002, absurd)
+    replay(drive, ros_context, tmp_path, bad, name='gyro_volts',
+           settle=lambda d: counted(d, 'gyro', 'out_of_range') == len(bad))
+    assert counted(drive, 'gyro', 'out_of_range') == len(bad), drive.last_counts()
+    _assert_sane(drive)
+    assert counted(drive, 'gps', 'gate') <= 2, drive.last_counts()
+
+
+def test_absurd_imu_yaw_rates_and_bad_rate_covariances_are_rejected_and_counted(
+        ros_context, tmp_path):
+    drive = simulate_drive(**{'fusion.gyro.source': 'imu', 'fusion.gyro.topic': '/lvnav/gyro/imu'})
+    topic = '/lvnav/gyro/imu'
+
+    def absurd(msg, k):
+        msg.angular_velocity.z = 1e6 * (-1) ** k
+
+    def bad_cov(msg, k):
+        cov = [0.0] * 9
+        cov[0] = cov[4] = cov[8] = 1e-4
+        if k % 3 == 0:
+            cov[8] = float('nan')
+        elif k % 3 == 1:
+            cov[8] = -1e-4
+        else:
+            cov[5] = 1e-5                           # asymmetric
+        msg.angular_velocity_covariance = cov
+
+    rates = copies(drive, topic, 4, lambda t0, t: t0 + t + 0.002, absurd)
+    covs = copies(drive, topic, 4, lambda t0, t: t0 + t + 0.004, bad_cov, offset_s=0.004,
+                  from_s=BAD_FROM_S + 0.15)
+    replay(drive, ros_context, tmp_path, rates + covs, name='gyro_imu',
+           settle=lambda d: counted(d, 'gyro', 'out_of_range') == len(rates)
+           and counted(d, 'gyro', 'bad_covariance') == len(covs))
+    assert counted(drive, 'gyro', 'out_of_range') == len(rates), drive.last_counts()
+    assert counted(drive, 'gyro', 'bad_covariance') == len(covs), drive.last_counts()
+    _assert_sane(drive)
+
+
+# ------------------------------------------------------ 2. old stamps reset the filter
+INPUTS = ('/lvnav/gyro/volts', '/lvnav/odometer/pulses', '/lvnav/gps/fix',
+          '/lvnav/compass/heading')
+KIND = {'/lvnav/gyro/volts': 'gyro', '/lvnav/odometer/pulses': 'odometer',
+        '/lvnav/gps/fix': 'gps', '/lvnav/compass/heading': 'compass'}
+
+
+def _total(drive: Drive, reason: str) -> int:
+    return sum(counted(drive, KIND[t], reason) for t in INPUTS)
+
+
+def test_old_stamps_are_rejected_as_stale_without_resets_or_off_clock_output(
+        ros_context, tmp_path):
+    drive = simulate_drive()
+    olds = (lambda t0, t: 0.0, lambda t0, t: -2.0**31, lambda t0, t: t0 + t - 1e6)
+    bad = []
+    for i, topic in enumerate(INPUTS):
+        every = 3 if 'gyro' in topic or 'odometer' in topic else 1
+        for j, old in enumerate(olds):
+            bad += copies(drive, topic, every * 3, old, offset_s=0.002 + 0.001 * j,
+                          from_s=BAD_FROM_S + 0.1 * (i + j))
+    replay(drive, ros_context, tmp_path, bad, name='old',
+           settle=lambda d: _total(d, 'stale') == len(bad))
+    assert drive.last_counts()['filter']['resets'] == '0', drive.last_counts()
+    assert _total(drive, 'stale') == len(bad), drive.last_counts()
+    _assert_sane(drive)
+
+
+# ------------------------------------------------- 3. stamps stepping back 10 ms
+def _all_counted(drive: Drive, n: int) -> bool:
+    c = drive.last_counts()
+    return sum(int(c.get(KIND[t], {}).get('accepted', 0))
+               + int(c.get(KIND[t], {}).get('rejected', 0)) for t in INPUTS) == n
+
+
+def test_stamps_stepping_back_10_ms_do_not_stall_the_node(ros_context, tmp_path):
+    drive = simulate_drive()
+    bad = []
+    for topic in INPUTS:
+        bad += copies(drive, topic, 1, lambda t0, t: t0 + t - 0.010)
+    n = len(drive.valid) + len(bad)
+    replay(drive, ros_context, tmp_path, bad, name='back',
+           settle=lambda d: _all_counted(d, n))
+    walls = [w for w, _ in drive.diags if drive.t0 <= w <= drive.t0 + DRIVE_S]
+    gaps = np.diff([drive.t0, *walls, drive.t0 + DRIVE_S])
+    assert gaps.max() < 3.0, f'/diagnostics silent for {gaps.max():.1f} s'
+    assert _all_counted(drive, n), (n, drive.last_counts())
+    assert drive.last_counts()['filter']['resets'] == '0'
+    _assert_sane(drive)
+
+
+# ----------------------------------------------------------------- 4. 1 kHz bursts
+def test_a_1_khz_burst_of_each_input_leaves_the_estimate_sane(ros_context, tmp_path):
+    from rclpy.serialization import deserialize_message
+
+    drive = simulate_drive()
+    start, n_burst = 5.0, 1000
+    bad = []
+    for topic in INPUTS:
+        cls = _msg_class(drive.types[topic])
+        data = [d for t, tp, d in drive.valid if tp == topic and t <= start][-1]
+        for k in range(n_burst):
+            t = start + 0.001 * (k + 0.5)
+
+            def make(t0, t=t, data=data, cls=cls):
+                msg = deserialize_message(bytes(data), cls)   # the last message, again
+                _set_stamp(msg, t0 + t)
+                return msg
+            bad.append(Event(t, topic, make, bad=True))
+    n = len(drive.valid) + len(bad)
+    replay(drive, ros_context, tmp_path, bad, name='burst',
+           settle=lambda d: _all_counted(d, n))
+    assert _all_counted(drive, n), (n, drive.last_counts())
+    _assert_sane(drive)
+
+
+# -------------------------------------------------------------------- 5. future stamps
+def test_future_stamps_are_counted_while_other_data_flows(ros_context, tmp_path):
+    drive = simulate_drive()
+    bad = []
+    for topic in INPUTS:
+        bad += copies(drive, topic, 2, lambda t0, t: t0 + t + 1e6, from_s=BAD_FROM_S,
+                      offset_s=0.003)
+    early = [b for b in bad if b.t < DRIVE_S - 2.0]
+    replay(drive, ros_context, tmp_path, bad, name='future',
+           settle=lambda d: _total(d, 'future') == len(bad))
+    during = [c for w, c in drive.diags if w < drive.t0 + DRIVE_S]
+    seen = sum(int(during[-1].get(KIND[t], {}).get('rejected_future', 0)) for t in INPUTS)
+    assert seen >= len(early), f'{seen} of {len(early)} counted before the input stopped'
+    assert _total(drive, 'future') == len(bad), drive.last_counts()
+    _assert_sane(drive)
+
+
+# ------------------------------------------------------ 6. the map-matched pose's frame
+def test_map_matched_poses_in_another_frame_are_rejected_and_counted(ros_context, tmp_path):
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+
+    drive = simulate_drive(**{'map_matching.enabled': True})
+    topic = '/lvnav/mapmatch/pose'
+    events = []
+    for t in np.arange(1.0, DRIVE_S, 0.5):
+        for j, frame in enumerate(('map', 'odom', 'utm', '')):
+            def make(t0, t=t, frame=frame, j=j):
+                m = PoseWithCovarianceStamped()
+                _set_stamp(m, t0 + t + 0.001 * j)
+                m.header.frame_id = frame
+                x, y, _ = drive.truth_at(t)
+                m.pose.pose.position.x, m.pose.pose.position.y = (x, y) if j == 0 else \
+                    (x + 400.0, y - 300.0)                 # another frame's origin
+                m.pose.pose.orientation.w = 1.0
+                cov = [0.0] * 36
+                cov[0] = cov[7] = 4.0
+                m.pose.covariance = cov
+                return m
+            events.append(Event(t + 0.003 + 0.001 * j, topic, make, bad=j > 0))
+    bad = [e for e in events if e.bad]
+    replay(drive, ros_context, tmp_path, events, name='frame',
+           settle=lambda d: counted(d, 'map', 'wrong_frame') == len(bad))
+    assert counted(drive, 'map', 'wrong_frame') == len(bad), drive.last_counts()
+    _assert_sane(drive)
+
+
+# ------------------------------------------------------ out-of-range node parameters
+@pytest.mark.parametrize('param, allowed', [
+    ('input_flush_idle_s:=-1.0', 'input_flush_idle_s'),
+    ('input_merge_max_wait_s:=0.0', 'input_merge_max_wait_s'),
+])
+def test_an_out_of_range_node_parameter_exits_2_with_one_line(tmp_path, param, allowed):
+    log = tmp_path / 'ekf.log'
+    proc = launch('lvnav_fusion', 'ekf_node', log_path=log, ros_args=['-p', param])
+    try:
+        code = proc.wait(timeout=60)
+    finally:
+        stop(proc)
+    text = log.read_text(errors='replace')
+    assert code == 2, text
+    lines = [ln for ln in text.splitlines() if allowed in ln]
+    assert len(lines) == 1 and 'must be' in lines[0], text
