@@ -8,29 +8,43 @@ per reason, matcher state) once a second.
 
 Parameters: ``map_file`` (OSM/GeoJSON), ``datum_lat_deg``/``datum_lon_deg`` (the ENU
 origin of frame ``map``; NaN = the map's centre, which must then equal the fusion's
-datum), ``max_segment_length_m``, ``frame_id``, ``marker_radius_m``, ``marker_period_s``
-and every :class:`~lvnav_mapmatch.matcher.MatcherParams` field under its own name
-(``lam`` is lambda of Eq. 4.11-4.13). A bad message is rejected, counted and logged; a
-missing or broken map leaves the node up, rejecting input, with an ERROR diagnostic.
+datum), ``max_segment_length_m``, ``frame_id``, ``marker_radius_m``, ``marker_period_s``,
+``queue_depth`` (the subscription's keep-last depth: a burst that fits is not lost),
+every :class:`~lvnav_mapmatch.matcher.MatcherParams` field and every
+:class:`~lvnav_mapmatch.input_gate.GateParams` field under its own name (``lam`` is
+lambda of Eq. 4.11-4.13).
+
+Bad input (docs/mapmatch.md, "Bad input"): a bad message is rejected, counted per reason
+(``rejected_<reason>`` on ``/diagnostics``, WARN while rejections occur) and logged (the
+first of each reason at once, then at most every 5 s with the count); the node keeps
+going. Messages lost before the callback (queue overflow) are counted as ``dropped``
+from the publisher's sequence numbers. An empty ``map_file`` leaves the node up,
+rejecting input, with an ERROR diagnostic; a map file that cannot be loaded, or a bad
+parameter, is a configuration error: one line on stderr, exit status 2.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import time
 from collections import Counter
 from dataclasses import fields
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import Marker, MarkerArray
 
-from lvnav_mapmatch.errors import MapMatchError
+from lvnav_mapmatch.errors import MapMatchError, MatchInputError
+from lvnav_mapmatch.input_gate import GateParams, InputGate
 from lvnav_mapmatch.matcher import CostMatcher, Match, MatcherParams
 from lvnav_mapmatch.ros_adapters import (
     OdometryRejected,
+    SequenceGaps,
     estimate_from_odometry,
     fill_pose_with_covariance,
     stamp_seconds,
@@ -39,12 +53,13 @@ from lvnav_sim.node_runner import run_node
 from lvnav_sim.roadmap import Datum, RoadMapError, load_roadmap
 
 NODE_NAME = 'mapmatch_node'
+ODOMETRY_TOPIC = '/lvnav/fusion/odometry'
+LOG_PERIOD_S = 5.0  # at most one log line per rejection reason this often (wall time)
 
 
 class MapMatchNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        d = MatcherParams()
         self.declare_parameter('map_file', '')
         self.declare_parameter('datum_lat_deg', math.nan)
         self.declare_parameter('datum_lon_deg', math.nan)
@@ -52,25 +67,37 @@ class MapMatchNode(Node):
         self.declare_parameter('frame_id', 'map')
         self.declare_parameter('marker_radius_m', 150.0)
         self.declare_parameter('marker_period_s', 0.5)
-        for f in fields(MatcherParams):
-            self.declare_parameter(f.name, getattr(d, f.name))
+        self.declare_parameter('queue_depth', 1000)
+        for params in (MatcherParams(), GateParams()):
+            for f in fields(params):
+                self.declare_parameter(f.name, getattr(params, f.name))
         self.frame_id = self.get_parameter('frame_id').value
         self.accepted = 0
         self.rejected: Counter[str] = Counter()
+        self.reported: Counter[str] = Counter()  # rejections up to the last diagnostics
+        self.logged_at: dict[str, float] = {}
         self.published = 0
+        self.gaps = SequenceGaps()
         self.last: Match | None = None
         self.last_marker_t = -math.inf
         self.map_error = ''
         self.matcher: CostMatcher | None = None
+        self.gate = InputGate(_dataclass_from_parameters(self, GateParams))
         self._load()
+        depth = int(self.get_parameter('queue_depth').value)
+        if depth < 1:
+            raise MatchInputError(f'parameter queue_depth must be >= 1, got {depth}')
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped,
                                               '/lvnav/mapmatch/pose', 10)
         self.marker_pub = self.create_publisher(MarkerArray, '/lvnav/mapmatch/markers', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Odometry, '/lvnav/fusion/odometry', self.on_odometry, 50)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self.sub = self.create_subscription(Odometry, ODOMETRY_TOPIC, self.on_odometry, qos)
         self.create_timer(1.0, self.publish_diagnostics)
 
     def _load(self) -> None:
+        """The map and the matcher; an empty ``map_file`` leaves the node without them."""
         path = self.get_parameter('map_file').value
         if not path:
             self.map_error = 'parameter map_file is empty: no road map, input is rejected'
@@ -79,16 +106,10 @@ class MapMatchNode(Node):
         lat = float(self.get_parameter('datum_lat_deg').value)
         lon = float(self.get_parameter('datum_lon_deg').value)
         datum = Datum(lat, lon) if math.isfinite(lat) and math.isfinite(lon) else None
-        try:
-            params = MatcherParams(**{f.name: type(getattr(MatcherParams(), f.name))(
-                self.get_parameter(f.name).value) for f in fields(MatcherParams)})
-            roadmap = load_roadmap(path, datum=datum, max_segment_length_m=float(
-                self.get_parameter('max_segment_length_m').value))
-            self.matcher = CostMatcher(roadmap, params)
-        except (RoadMapError, MapMatchError, TypeError, ValueError) as exc:
-            self.map_error = f'cannot start the matcher: {exc}'
-            self.get_logger().error(self.map_error)
-            return
+        params = _dataclass_from_parameters(self, MatcherParams)
+        roadmap = load_roadmap(path, datum=datum, max_segment_length_m=float(
+            self.get_parameter('max_segment_length_m').value))  # RoadMapError: exit 2
+        self.matcher = CostMatcher(roadmap, params)
         dm = roadmap.datum
         self.get_logger().info(f'road map {path}: {roadmap.n_segments} segments, datum '
                                f'{dm.lat_deg:.7f}, {dm.lon_deg:.7f}'
@@ -97,22 +118,48 @@ class MapMatchNode(Node):
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejected[reason] += 1
-        self.get_logger().warning(f'rejected odometry ({reason}): {detail}',
-                                  throttle_duration_sec=5.0)
+        self._log(reason, f'rejected odometry ({reason}, {self.rejected[reason]} so far): '
+                  f'{detail}')
 
-    def on_odometry(self, msg: Odometry) -> None:
+    def _log(self, key: str, text: str) -> None:
+        """A warning, at most one per ``key`` every LOG_PERIOD_S (the first at once)."""
+        now = time.monotonic()
+        if now - self.logged_at.get(key, -math.inf) >= LOG_PERIOD_S:
+            self.logged_at[key] = now
+            self.get_logger().warning(text)
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_odometry(self, msg: Odometry, info: dict) -> None:
+        """One odometry message and its rclpy message info (two parameters, no default:
+        rclpy passes the info only to a callback that needs two arguments)."""
+        seq = info.get('publication_sequence_number') if info else None
+        lost = self.gaps.see(seq, self.sub.get_publisher_count())
+        if lost:
+            self._log('dropped', f'{lost} odometry message(s) lost before the callback '
+                      f'({self.gaps.lost} so far): queue_depth too small for the bursts?')
         if self.matcher is None:
             self._reject('no_map', self.map_error)
             return
         try:
             est = estimate_from_odometry(msg, self.frame_id)
-            match = self.matcher.update(est)
         except OdometryRejected as exc:
             self._reject(exc.reason, str(exc))
             return
+        verdict = self.gate.check(est, self._now_s())
+        if not verdict.accept:
+            self._reject(verdict.reason, verdict.detail)
+            return
+        if verdict.restart:
+            self.matcher.reset()
+            self._log('restart', f'odometry stream moved ({verdict.reason}): {verdict.detail}')
+        try:
+            match = self.matcher.update(est)
         except MapMatchError as exc:
             self._reject('matcher_input', str(exc))
             return
+        self.gate.commit(est, verdict.restart)
         self.accepted += 1
         self.last = match
         if match.locked:
@@ -168,6 +215,8 @@ class MapMatchNode(Node):
         st = DiagnosticStatus()
         st.name = f'{NODE_NAME}: map-matching'
         st.hardware_id = 'lvnav'
+        new = self.rejected - self.reported
+        self.reported = self.rejected.copy()
         if self.matcher is None:
             st.level, st.message = DiagnosticStatus.ERROR, self.map_error
         elif self.last is None:
@@ -176,8 +225,12 @@ class MapMatchNode(Node):
             st.level = DiagnosticStatus.OK if self.last.status in ('locked', 'acquiring') \
                 else DiagnosticStatus.WARN
             st.message = self.last.status
+        if new and self.matcher is not None:
+            st.level = max(st.level, DiagnosticStatus.WARN)
+            st.message += '; rejected ' + ', '.join(f'{n} {k}' for k, n in sorted(new.items()))
         kv = {'accepted': self.accepted, 'rejected': sum(self.rejected.values()),
-              'published_poses': self.published}
+              'dropped': self.gaps.lost, 'published_poses': self.published,
+              'restarts': self.gate.n_restarts}
         kv.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
         if self.last is not None:
             kv.update({'locked': self.last.locked, 'confidence': round(self.last.confidence, 4),
@@ -195,9 +248,26 @@ class MapMatchNode(Node):
         self.diag_pub.publish(arr)
 
 
+def _dataclass_from_parameters(node: Node, cls):
+    """``cls`` (MatcherParams, GateParams) from the node's parameters of the same names,
+    each converted to the type of its default; a bad value raises MatchInputError."""
+    default = cls()
+    values = {}
+    for f in fields(cls):
+        raw = node.get_parameter(f.name).value
+        try:
+            values[f.name] = type(getattr(default, f.name))(raw)
+        except (TypeError, ValueError):
+            raise MatchInputError(f'parameter {f.name} must be a number, got {raw!r}') from None
+    return cls(**values)
+
+
 def main(args=None) -> int:
-    """Run the node; SIGINT/SIGTERM (also while the map is loading) end it with exit 0."""
-    return run_node(MapMatchNode, 'mapmatch_node', args)
+    """Run the node; SIGINT/SIGTERM (also while the map is loading) end it with exit 0; a
+    map that cannot be loaded or a bad parameter: one line on stderr, exit 2."""
+    return run_node(MapMatchNode, NODE_NAME, args,
+                    config_errors=(RoadMapError, MapMatchError,
+                                   InvalidParameterTypeException))
 
 
 if __name__ == '__main__':

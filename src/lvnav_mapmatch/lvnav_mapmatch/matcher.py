@@ -203,11 +203,14 @@ class CostMatcher:
         # one row per segment, gathered once per update: a, d, W d, d^T W d, heading, one-way
         self._seg = np.column_stack([roadmap.xy0, d, Wd, np.einsum('ki,ki->k', Wd, d),
                                      roadmap.heading, roadmap.oneway.astype(float)])
+        self.n_reinit = 0  # initializations of the candidates (the first one included)
+        self.n_offroad = 0
         self.reset()
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Forget everything: the next estimate re-initializes the candidates."""
+        """Forget everything but the counts: the next estimate re-initializes the
+        candidates (Section 4.4, first paragraph)."""
         self.c = _Candidates()
         self.locked = False
         self.updates_since_init = 0
@@ -215,8 +218,6 @@ class CostMatcher:
         self.last_xy: np.ndarray | None = None
         self.last_heading: float | None = None
         self.last_status = 'no_road'
-        self.n_reinit = 0
-        self.n_offroad = 0
 
     @property
     def n_candidates(self) -> int:

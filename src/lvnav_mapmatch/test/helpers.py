@@ -1,4 +1,5 @@
-"""Small helpers for the matcher tests: hand-written OSM maps and drive scoring."""
+"""Small helpers for the matcher tests: hand-written OSM maps, drive scoring, and the
+ROS probe (an Odometry publisher, pose and diagnostics listeners) of the node tests."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lvnav_sim.frames import quaternion_from_heading
 from lvnav_sim.roadmap import Datum, load_roadmap
 
 LAT0, LON0 = 37.80, -122.30
@@ -43,3 +45,55 @@ def correct_road(matches, drive, tol_m: float = 3.0) -> np.ndarray:
         else:
             out.append(mt.way_id == int(w) or math.hypot(*(mt.xy - xy)) < tol_m)
     return np.array(out)
+
+
+class Probe:
+    """The test's node: an Odometry publisher, pose and diagnostics listeners."""
+
+    def __init__(self, context, depth: int = 50):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self.node = Node('mapmatch_probe', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.pub = self.node.create_publisher(Odometry, '/lvnav/fusion/odometry', depth)
+        self.poses = []
+        self.diag = {}
+        self.diag_status = None  # the last DiagnosticStatus of mapmatch_node
+        self.node.create_subscription(PoseWithCovarianceStamped, '/lvnav/mapmatch/pose',
+                                      self.poses.append, 1000)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            if st.name.startswith('mapmatch_node'):
+                self.diag = {kv.key: kv.value for kv in st.values}
+                self.diag_status = st
+
+    def spin(self):
+        self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self):
+        self.node.destroy_node()
+
+
+def odometry(t, x, y, heading, speed, frame='map'):
+    from nav_msgs.msg import Odometry
+
+    msg = Odometry()
+    msg.header.frame_id = frame
+    msg.child_frame_id = 'base_link'
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t % 1.0) * 1e9)
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+    q = msg.pose.pose.orientation
+    q.x, q.y, q.z, q.w = quaternion_from_heading(heading)
+    cov = np.zeros((6, 6))
+    cov[0, 0] = cov[1, 1] = 4.0
+    cov[5, 5] = math.radians(3.0) ** 2
+    msg.pose.covariance = cov.ravel().tolist()
+    msg.twist.twist.linear.x = float(speed)
+    return msg

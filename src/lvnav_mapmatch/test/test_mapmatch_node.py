@@ -7,63 +7,14 @@ import numpy as np
 import pytest
 
 from lvnav_mapmatch.synthetic import drive_route
-from lvnav_sim.frames import quaternion_from_heading
 from lvnav_sim.roadmap import random_route
 from lvnav_sim.testing import launch, stop, wait_until
 
 from .conftest import OAKLAND_PATH
+from .helpers import Probe
+from .helpers import odometry as _odometry
 
 pytestmark = pytest.mark.ros
-
-
-class Probe:
-    """The test's node: an Odometry publisher, pose and diagnostics listeners."""
-
-    def __init__(self, context):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseWithCovarianceStamped
-        from nav_msgs.msg import Odometry
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
-        self.node = Node('mapmatch_probe', context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.pub = self.node.create_publisher(Odometry, '/lvnav/fusion/odometry', 50)
-        self.poses = []
-        self.diag = {}
-        self.node.create_subscription(PoseWithCovarianceStamped, '/lvnav/mapmatch/pose',
-                                      self.poses.append, 50)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
-
-    def _on_diag(self, msg):
-        for st in msg.status:
-            if st.name.startswith('mapmatch_node'):
-                self.diag = {kv.key: kv.value for kv in st.values}
-
-    def spin(self):
-        self.executor.spin_once(timeout_sec=0.02)
-
-    def close(self):
-        self.node.destroy_node()
-
-
-def _odometry(t, x, y, heading, speed, frame='map'):
-    from nav_msgs.msg import Odometry
-
-    msg = Odometry()
-    msg.header.frame_id = frame
-    msg.child_frame_id = 'base_link'
-    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t % 1.0) * 1e9)
-    msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
-    q = msg.pose.pose.orientation
-    q.x, q.y, q.z, q.w = quaternion_from_heading(heading)
-    cov = np.zeros((6, 6))
-    cov[0, 0] = cov[1, 1] = 4.0
-    cov[5, 5] = math.radians(3.0) ** 2
-    msg.pose.covariance = cov.ravel().tolist()
-    msg.twist.twist.linear.x = float(speed)
-    return msg
 
 
 def test_odometry_along_a_real_road_gives_a_pose_on_that_road(ros_context, tmp_path,

@@ -33,10 +33,12 @@ from lvnav_sim.frames import heading_to_yaw
 from lvnav_sim.sensors import PULSE_WRAP
 
 __all__ = [
+    'COVARIANCE_PROBLEMS',
     'TOPICS',
     'UNMEASURED',
     'EncodedStream',
     'Layout',
+    'covariance_problem',
     'encode_chunk',
     'encode_clock',
     'merge_time_order',
@@ -366,3 +368,25 @@ def merge_time_order(streams: list[EncodedStream]) -> list[tuple[int, str, bytes
     datas = [s.data for s in streams]
     return [(tt, topics[w], datas[w][i]) for tt, w, i in
             zip(t[order].tolist(), which[order].tolist(), idx[order].tolist(), strict=True)]
+
+
+#: what :func:`covariance_problem` found, by reason (the rejection counters' keys)
+COVARIANCE_PROBLEMS = {
+    'covariance_not_finite': 'has non-finite entries',
+    'covariance_asymmetric': 'is not symmetric',
+    'covariance_negative_variance': 'has a negative variance',
+}
+
+
+def covariance_problem(cov) -> str | None:
+    """Why a message's covariance (a square matrix) is unusable, or ``None``: one of the
+    keys of :data:`COVARIANCE_PROBLEMS` (tested in that order; symmetry to 1e-9 relative,
+    1e-12 absolute, so a filter's rounding passes)."""
+    cov = np.asarray(cov, dtype=float)
+    if not np.all(np.isfinite(cov)):
+        return 'covariance_not_finite'
+    if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12):
+        return 'covariance_asymmetric'
+    if np.any(np.diag(cov) < 0.0):
+        return 'covariance_negative_variance'
+    return None

@@ -11,6 +11,7 @@ mapmatch_node:
     frame_id: map                 # expected odometry frame and published pose frame
     marker_radius_m: 150.0        # roads drawn within this radius of the vehicle, m
     marker_period_s: 0.5          # markers at most this often (message time), s
+    queue_depth: 1000             # odometry subscription keep-last depth (bursts up to this are kept)
     psi_x: 0.2                    # Eq. 4.1 weight of the East error, 1/m (5 m costs 1)
     psi_y: 0.2                    # Eq. 4.1 weight of the North error, 1/m
     psi_xy: 0.0                   # Eq. 4.1 cross term psi_xy^2 eps_x eps_y, 1/m
@@ -42,3 +43,8 @@ mapmatch_node:
     recent_alpha: 0.3             # weight of the exponential average of the recent cost
     cross_track_sigma_m: 2.0      # published covariance: sigma across the road, m
     along_track_sigma_m: 30.0     # published covariance: sigma along the road (at least), m
+    # input gate (lvnav_mapmatch.input_gate.GateParams; docs/mapmatch.md "Bad input")
+    max_future_s: 1.0             # reject stamps more than this ahead of the node clock, s
+    max_stamp_gap_s: 60.0         # reject stamps more than this after the last accepted one, s
+    outlier_distance_m: 200.0     # reject a jump this much beyond the distance drivable since, m
+    restart_after: 5              # this many consecutive consistent rejected inputs re-initialize
