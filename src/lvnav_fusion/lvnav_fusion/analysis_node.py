@@ -33,14 +33,14 @@ import json
 import sys
 from pathlib import Path
 
-# rclpy is imported inside main() (and _node_class()): a SIGINT that arrives while it
-# loads, before rclpy has installed its handler, is then caught and ends the node with
-# exit 0 instead of -2.
+# rclpy (and the Node class, lvnav_fusion.nodes.analysis_node) is imported inside main():
+# a SIGINT that arrives while it loads, before rclpy has installed its handler, is then
+# caught and ends the node with exit 0 instead of -2.
 
 NODE_NAME = 'analysis_node'
 SUMMARY_TOPIC = '/lvnav/analysis/summary'
 
-__all__ = ['NODE_NAME', 'SUMMARY_TOPIC', 'main', 'write_report']  # + AnalysisNode (lazy)
+__all__ = ['NODE_NAME', 'SUMMARY_TOPIC', 'main', 'parse_sets', 'write_report']  # + AnalysisNode
 
 
 def write_report(bag: str, output_dir: str, at_s: float | None = None,
@@ -73,132 +73,46 @@ def write_report(bag: str, output_dir: str, at_s: float | None = None,
     return snap
 
 
-def _node_class():
-    """The node class (rclpy imported here, see the import note above)."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import String
-
-    class AnalysisNode(Node):
-        """Computes the report once at start-up, then publishes it (see the module docstring)."""
-
-        def __init__(self) -> None:
-            super().__init__(NODE_NAME)
-            bag = self.declare_parameter('bag', '').value
-            output_dir = self.declare_parameter('output_dir', '').value
-            report_dir = self.declare_parameter('report_dir', '').value
-            output_dir = report_dir or output_dir
-            self.exit_when_done = bool(self.declare_parameter('exit_when_done', False).value)
-            at_s = float(self.declare_parameter('at_s', -1.0).value)
-            plot_from = float(self.declare_parameter('plot_from_s', -1.0).value)
-            sets = list(self.declare_parameter('set', ['']).value or [])
-            latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                                 reliability=ReliabilityPolicy.RELIABLE)
-            self.summary_pub = self.create_publisher(String, SUMMARY_TOPIC, latched)
-            self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-            self.snapshot: dict | None = None
-            self.error = ''
-            self.output_dir = output_dir or (f'{bag.rstrip("/")}_analysis' if bag else '')
-            try:
-                if not bag:
-                    raise ValueError("parameter 'bag' is empty: give the bag directory to analyse")
-                overrides = _parse_sets(sets)
-                self.snapshot = write_report(bag, self.output_dir,
-                                             at_s=at_s if at_s >= 0 else None,
-                                             plot_from_s=plot_from if plot_from >= 0 else None,
-                                             overrides=overrides, progress=self._progress)
-            except Exception as exc:  # report any failure on /diagnostics, stay up
-                self.error = f'{type(exc).__name__}: {exc}'
-                self.get_logger().error(f'analysis of {bag!r} failed: {self.error}')
-            else:
-                self.summary_pub.publish(String(data=json.dumps(self.snapshot)))
-                self.get_logger().info(f'error budget of {bag} written to {self.output_dir}')
-            self.publish_diagnostics()
-            self.create_timer(1.0, self.publish_diagnostics)
-
-        def _progress(self, pct: float) -> None:
-            """``<output_dir>/progress.txt``: the percentage done, rewritten atomically."""
-            out = Path(self.output_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            tmp = out / 'progress.txt.tmp'
-            tmp.write_text(f'{pct:.0f}\n', encoding='utf-8')
-            tmp.replace(out / 'progress.txt')
-
-        def publish_diagnostics(self) -> None:
-            st = DiagnosticStatus()
-            st.name = f'{NODE_NAME}: error budget'
-            st.hardware_id = 'lvnav'
-            values: dict[str, object] = {}
-            if self.snapshot is None:
-                st.level, st.message = DiagnosticStatus.ERROR, self.error
-            else:
-                st.level = DiagnosticStatus.OK
-                st.message = f'report in {self.output_dir}'
-                values = {'time_s': self.snapshot['time_s'],
-                          'superposition': self.snapshot['superposition']}
-                for name, entry in self.snapshot['states'].items():
-                    values[f'{name}_rms_{entry["unit"]}'] = round(entry['rms'], 6)
-            st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
-            arr = DiagnosticArray()
-            arr.header.stamp = self.get_clock().now().to_msg()
-            arr.status = [st]
-            self.diag_pub.publish(arr)
-
-    return AnalysisNode
-
-
 def __getattr__(name: str):
     if name == 'AnalysisNode':
-        return _node_class()
+        from lvnav_fusion.nodes.analysis_node import AnalysisNode
+
+        return AnalysisNode
     raise AttributeError(name)
 
 
-def _parse_sets(items: list[str]) -> dict:
+def parse_sets(items: list[str]) -> dict:
+    """The ``set`` parameter (``KEY=VALUE`` strings, '' ignored) as overrides."""
     from lvnav_fusion.budget_cli import _parse_set
 
     return _parse_set([i for i in items if i])
 
 
-def main(args=None) -> None:
-    """Run the node; with ``exit_when_done`` return once the report is written.
+def _run(node) -> int:
+    """With ``exit_when_done``: 0 once the report is written, 1 if it failed; else spin."""
+    import rclpy
 
-    A SIGINT or SIGTERM during the (long) construction or while spinning ends it with
-    exit 0."""
-    try:
-        import rclpy
-        from rclpy.executors import ExternalShutdownException
+    if node.exit_when_done:
+        # let a latched subscriber already matched get the summary, briefly
+        rclpy.spin_once(node, timeout_sec=0.2)
+        return 0 if node.snapshot is not None else 1
+    rclpy.spin(node)
+    return 0
 
-        node_class = _node_class()
-    except KeyboardInterrupt:
-        sys.exit(0)
-    rclpy.init(args=args)
-    node = None
-    code = 0
+
+def main(args=None) -> int:
+    """Run the node (``node_runner.run_node``); with ``exit_when_done`` return once the
+    report is written. A SIGINT or SIGTERM while rclpy loads, during the (long)
+    construction or while spinning ends it with exit 0; a parameter of the wrong type
+    with one line and exit 2."""
     try:
-        node = node_class()
-        if node.exit_when_done:
-            code = 0 if node.snapshot is not None else 1
-            # let a latched subscriber already matched get the summary, briefly
-            rclpy.spin_once(node, timeout_sec=0.2)
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    except Exception:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM during construction: rclpy's handler shut the context down and
-        # the next rcl call failed ("context is invalid"); that is a requested stop.
-        code = 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    if code:
-        sys.exit(code)
+        from lvnav_fusion.nodes.analysis_node import AnalysisNode
+        from lvnav_sim.node_runner import run_node
+
+        return run_node(AnalysisNode, NODE_NAME, args, run=_run)
+    except KeyboardInterrupt:  # before rclpy installed its handler
+        return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

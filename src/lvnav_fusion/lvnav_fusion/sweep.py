@@ -41,6 +41,7 @@ step}`` (inclusive within 1e-9 of a step); ``unit`` makes each value the string
 from __future__ import annotations
 
 import contextlib
+import difflib
 import hashlib
 import io
 import json
@@ -163,16 +164,27 @@ def _plain(value: Any) -> Any:
 
 
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
-    """Read and validate a sweep file."""
+    """Read and validate a sweep file; a bad one raises :class:`SweepError`, one line
+    starting with the file's name."""
     try:
         text = Path(path).read_text(encoding='utf-8')
     except OSError as exc:
         raise SweepError(f'cannot read sweep file {path}: {exc.strerror}') from None
+    except UnicodeDecodeError as exc:
+        raise SweepError(f'{path} is not a text file ({exc.reason} at byte {exc.start})'
+                         ) from None
     try:
         tree = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise SweepError(f'{path} is not valid YAML: {exc}') from None
-    return parse_sweep(tree, source=str(path))
+        where = getattr(exc, 'problem_mark', None)
+        line = f' at line {where.line + 1}, column {where.column + 1}' if where else ''
+        what = getattr(exc, 'problem', None) or ' '.join(str(exc).split())
+        raise SweepError(f'{path} is not valid YAML: {what}{line}') from None
+    try:
+        return parse_sweep(tree, source=str(path))
+    except SweepError as exc:
+        text = str(exc)
+        raise SweepError(text if text.startswith(str(path)) else f'{path}: {text}') from None
 
 
 def _number(where: str, value: Any) -> float:
@@ -389,6 +401,8 @@ def parse_sweep(tree: Any, source: str = '') -> SweepSpec:
     clash = sorted(set(fixed) & {k for a in axes for k in a.keys})
     if clash:
         raise SweepError(f'set and axes both give {", ".join(clash)}: a key is fixed or swept')
+    _check_keys(preset, [('set', k) for k in fixed]
+                + [(f'axes.{a.name}', k) for a in axes for k in a.keys])
     at = _parse_at(tree.get('at'))
     budget, runs, seed = _parse_compute(tree.get('compute'))
     report = tree.get('report') or {}
@@ -415,6 +429,26 @@ def parse_sweep(tree: Any, source: str = '') -> SweepSpec:
         report_at=report_at, top_groups=top, costs=_parse_costs(tree.get('costs'), axes),
         description=str(description), source=source,
     )
+
+
+def _check_keys(preset: str, keys: Sequence[tuple[str, Any]]) -> None:
+    """Every key set or swept is a key of the preset's system (``(where, key)`` pairs):
+    a misspelt key is a bad sweep file, not a grid of failed points. Values are checked
+    by each point (a bad value fails that point only)."""
+    try:
+        from lvnav_fusion.budget import _GM_KEYS, _fusion_presets
+        from lvnav_sim.config import schema
+    except ImportError:  # leave the check to each point
+        return
+    if preset in _fusion_presets():
+        known, what = list(_GM_KEYS), f'{preset} has {", ".join(_GM_KEYS)}'
+    else:
+        known, what = list(schema()), 'not a key of the system description (schema.yaml)'
+    for where, key in keys:
+        if not isinstance(key, str) or key not in known:
+            close = difflib.get_close_matches(str(key), known, n=1)
+            hint = f'; did you mean {close[0]!r}?' if close else ''
+            raise SweepError(f'{where}: unknown key {key!r}: {what}{hint}')
 
 
 def _known_presets() -> list[str]:

@@ -151,6 +151,7 @@ class BagPlay(Node):
         self.clock_pub = (self.create_publisher(Clock, '/clock', 10)
                           if self.clock_hz > 0 else None)
         self.reader: bagio.BagReader | None = None
+        self._problems_logged = 0
         self._last_clock_ns = 0
         self.spinner = SingleThreadedExecutor(context=self.context)
         self.spinner.add_node(self)
@@ -171,8 +172,7 @@ class BagPlay(Node):
         """Open the bag and make the publishers; False if there is nothing to play."""
         self.reader = bagio.BagReader(self.bag_path, recover=self.recover).open()
         log = self.get_logger()
-        for problem in self.reader.problems:
-            log.warning(f'damaged bag, skipped: {problem}')
+        self._log_problems()
         for name, info in self.reader.topics.items():
             if self.topics and name not in self.topics:
                 continue
@@ -197,6 +197,14 @@ class BagPlay(Node):
         log.info(f'playing {self.bag_path}: {n} messages on {len(self.pubs)} topics at '
                  f'rate {self.rate:g}' + (' (loop)' if self.loop else ''))
         return True
+
+    def _log_problems(self) -> None:
+        """Log what the reader skipped of a damaged bag (``--recover``) since last time:
+        found when opening (a truncation) or while reading (a corrupt chunk)."""
+        assert self.reader is not None
+        for problem in self.reader.problems[self._problems_logged:]:
+            self.get_logger().warning(f'damaged bag, skipped: {problem}')
+        self._problems_logged = len(self.reader.problems)
 
     def _skip(self, topic: str, why: str) -> None:
         self.skipped[topic] = why
@@ -231,6 +239,7 @@ class BagPlay(Node):
                              self.start_offset_s, self.duration_s or None)
         while rclpy.ok(context=self.context):
             self._play_once(window)
+            self._log_problems()
             if not self.loop:
                 break
         self.wait_for_acks()

@@ -2,15 +2,22 @@
 
 Exit status: 0 on SIGINT/SIGTERM (also while the node is still being constructed: rclpy's
 handler then shuts the context down and the next rcl call fails, which is a requested
-stop), 2 when one of ``config_errors`` is raised, 1 for one of ``failures`` (the message
-is printed either way), else what the node's own ``run`` returns.
+stop), 2 when one of ``config_errors`` is raised or a parameter is refused by rclpy (a
+``-p name:=value`` of the wrong type: ``<node>: parameter <name>: expected <type>, got
+<value> (<its type>)``), 1 for one of ``failures`` (the message is printed either way,
+on one line), else what the node's own ``run`` returns.
 """
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
+
+#: rclpy's InvalidParameterTypeException text (rclpy/exceptions.py, Jazzy).
+_WRONG_TYPE = re.compile(r"Trying to set parameter '(?P<name>.*)' to '(?P<value>.*)' of type "
+                         r"'(?P<got>\w+)', expecting type '(?P<want>\w+)'")
 
 
 def run_node(make_node: Callable[[], Any], name: str, args: Sequence[str] | None = None,
@@ -27,6 +34,11 @@ def run_node(make_node: Callable[[], Any], name: str, args: Sequence[str] | None
     executor.
     """
     import rclpy
+    from rclpy.exceptions import (
+        InvalidParameterTypeException,
+        InvalidParameterValueException,
+        ParameterUninitializedException,
+    )
     from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=args)
@@ -40,11 +52,15 @@ def run_node(make_node: Callable[[], Any], name: str, args: Sequence[str] | None
             _spin(node, events_executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (InvalidParameterTypeException, InvalidParameterValueException,
+            ParameterUninitializedException) as exc:  # a -p value rclpy refused
+        print(f'{name}: {parameter_error(exc)}', file=sys.stderr, flush=True)
+        code = 2
     except config_errors as exc:
-        print(f'{name}: configuration error: {exc}', file=sys.stderr, flush=True)
+        print(f'{name}: configuration error: {_one_line(exc)}', file=sys.stderr, flush=True)
         code = 2
     except failures as exc:
-        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
         code = 1
     except Exception:
         if not requested_stop():
@@ -54,6 +70,20 @@ def run_node(make_node: Callable[[], Any], name: str, args: Sequence[str] | None
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def parameter_error(exc: BaseException) -> str:
+    """One line for a parameter rclpy refused: ``parameter rate: expected double, got
+    'abc' (string)`` for a wrong type, else rclpy's own message."""
+    m = _WRONG_TYPE.search(str(exc))
+    if m is None:
+        return f'parameter error: {_one_line(exc)}'
+    want, got = (m[k].lower().replace('_', ' ') for k in ('want', 'got'))
+    return f"parameter {m['name']}: expected {want}, got '{m['value']}' ({got})"
+
+
+def _one_line(exc: BaseException) -> str:
+    return ' '.join(str(exc).split()) or type(exc).__name__
 
 
 def _spin(node: Any, events_executor: bool) -> None:
