@@ -31,11 +31,11 @@ moved, D4, so a repeat adds nothing).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from lvnav_mapmatch.errors import MatchInputError
-from lvnav_mapmatch.matcher import Estimate
+from lvnav_mapmatch.matcher import Estimate, check_non_negative
 
 __all__ = ['GateParams', 'InputGate', 'Verdict']
 
@@ -50,13 +50,9 @@ class GateParams:
     restart_after: int = 5  # consecutive mutually consistent rejected inputs: re-initialize
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
-                raise MatchInputError(f'parameter {f.name} must be a finite number >= 0, '
-                                      f'got {v!r}')
+        check_non_negative(self, 'gate parameter')
         if self.restart_after < 1:
-            raise MatchInputError(f'parameter restart_after must be >= 1, got '
+            raise MatchInputError(f'gate parameter restart_after must be >= 1, got '
                                   f'{self.restart_after}')
 
 

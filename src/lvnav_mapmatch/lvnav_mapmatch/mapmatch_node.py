@@ -34,7 +34,6 @@ from dataclasses import fields
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import Marker, MarkerArray
@@ -266,8 +265,7 @@ def main(args=None) -> int:
     """Run the node; SIGINT/SIGTERM (also while the map is loading) end it with exit 0; a
     map that cannot be loaded or a bad parameter: one line on stderr, exit 2."""
     return run_node(MapMatchNode, NODE_NAME, args,
-                    config_errors=(RoadMapError, MapMatchError,
-                                   InvalidParameterTypeException))
+                    config_errors=(RoadMapError, MapMatchError))
 
 
 if __name__ == '__main__':

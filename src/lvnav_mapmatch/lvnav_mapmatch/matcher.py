@@ -69,13 +69,22 @@ import shapely
 from lvnav_mapmatch.errors import MatchInputError
 from lvnav_sim.roadmap import RoadMap
 
-__all__ = ['CostMatcher', 'Estimate', 'Match', 'MatcherParams']
+__all__ = ['CostMatcher', 'Estimate', 'Match', 'MatcherParams', 'check_non_negative']
 
 _TWO_PI = 2.0 * math.pi
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + math.pi) % _TWO_PI - math.pi
+
+
+def check_non_negative(params, what: str) -> None:
+    """Every field of the dataclass ``params`` is a finite number >= 0, else
+    :class:`MatchInputError` naming it (``what``: 'matcher parameter', ...)."""
+    for f in fields(params):
+        v = getattr(params, f.name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+            raise MatchInputError(f'{what} {f.name} must be a finite number >= 0, got {v!r}')
 
 
 @dataclass(frozen=True)
@@ -115,11 +124,7 @@ class MatcherParams:
     along_track_sigma_m: float = 30.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
-                raise MatchInputError(f'matcher parameter {f.name} must be a finite number '
-                                      f'>= 0, got {v!r}')
+        check_non_negative(self, 'matcher parameter')
         if not 0.0 <= self.lam <= 1.0:
             raise MatchInputError(f'matcher parameter lam must lie in [0, 1] (Eq. 4.13), '
                                   f'got {self.lam}')

@@ -1,7 +1,8 @@
 """mapmatch_node as a real process survives bad input (issue 17): one bad message in a
 valid drive is rejected, counted per reason, reported on /diagnostics and in the log, and
 the matcher keeps going (no re-initialization, a pose for every valid message after it,
-none stamped in the future); a burst is processed or counted; a bad map is one line."""
+none stamped in the future); a burst is processed or counted. Bad maps:
+test_bad_maps.py."""
 
 import math
 
@@ -96,6 +97,16 @@ def _stamp(pose):
     return pose.header.stamp.sec + 1e-9 * pose.header.stamp.nanosec
 
 
+def _publish_paced(probe, log, msgs):
+    """Once the node listens: each message, then 20 ms of spinning (the probe's queue
+    never overflows; the bursts are test_every_message_of_a_burst_...)."""
+    assert wait_until(lambda: probe.pub.get_subscription_count() > 0, 30.0,
+                      spin=probe.spin), log.read_text(errors='replace')
+    for m in msgs:
+        probe.pub.publish(m)
+        probe.spin()
+
+
 @pytest.mark.parametrize('case', sorted(BAD))
 def test_one_bad_message_is_rejected_and_the_matcher_keeps_going(ros_context, tmp_path,
                                                                  oakland_map, case):
@@ -105,14 +116,9 @@ def test_one_bad_message_is_rejected_and_the_matcher_keeps_going(ros_context, tm
     probe = DiagProbe(ros_context)
     proc, log = _start(tmp_path, oakland_map)
     try:
-        assert wait_until(lambda: probe.pub.get_subscription_count() > 0, 30.0,
-                          spin=probe.spin), log.read_text(errors='replace')
-        for k in range(n):
-            probe.pub.publish(_valid(drive, k))
-            probe.spin()  # paces the publisher (20 ms)
-            if k == BAD_AT:
-                probe.pub.publish(make(drive, k))
-                probe.spin()
+        valid = [_valid(drive, k) for k in range(n)]
+        _publish_paced(probe, log, [*valid[:BAD_AT + 1], make(drive, BAD_AT),
+                                    *valid[BAD_AT + 1:]])
         after = T0 + drive.t[BAD_AT + 1:]
         assert wait_until(lambda: int(probe.diag.get('accepted', 0)) == n
                           and sum(_stamp(p) >= after[0] for p in probe.poses) == len(after),
@@ -142,12 +148,7 @@ def test_after_a_bad_first_stamp_the_matcher_resumes(ros_context, tmp_path, oakl
     probe = DiagProbe(ros_context)
     proc, log = _start(tmp_path, oakland_map)
     try:
-        assert wait_until(lambda: probe.pub.get_subscription_count() > 0, 30.0,
-                          spin=probe.spin), log.read_text(errors='replace')
-        probe.pub.publish(_future(drive, 0))
-        for k in range(n):
-            probe.pub.publish(_valid(drive, k))
-            probe.spin()
+        _publish_paced(probe, log, [_future(drive, 0), *(_valid(drive, k) for k in range(n))])
         restart_after = 5  # GateParams default
         assert wait_until(lambda: int(probe.diag.get('accepted', 0)) == n + 2 - restart_after,
                           30.0, spin=probe.spin), probe.diag
@@ -196,18 +197,3 @@ def test_every_message_of_a_burst_is_processed_or_counted(ros_context, tmp_path,
         stop(proc)
         probe.close()
 
-
-def test_a_truncated_map_is_one_line_and_exit_2(tmp_path):
-    bad = tmp_path / 'west_oakland.osm.bz2'
-    raw = OAKLAND_PATH.read_bytes()
-    bad.write_bytes(raw[:len(raw) // 2])
-    log = tmp_path / 'node.log'
-    proc = launch('lvnav_mapmatch', 'mapmatch_node', log_path=log,
-                  ros_args=['-p', f'map_file:={bad}'])
-    try:
-        assert proc.wait(timeout=60) == 2
-    finally:
-        stop(proc)
-    lines = [ln for ln in log.read_text(errors='replace').splitlines() if ln.strip()]
-    assert lines == [f'mapmatch_node: configuration error: {bad}: truncated bz2 file (the '
-                     'compressed data end before their end-of-stream marker)'], lines
