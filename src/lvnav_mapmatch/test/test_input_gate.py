@@ -16,6 +16,7 @@ from lvnav_sim.roadmap import random_route
 from .helpers import odometry
 
 DAYS_11_6 = 1.0e6  # s: the issue's future stamp, 11.6 days ahead
+T0 = 100.0  # s: the first stamp of the drives
 
 
 def _est(t, x=0.0, y=0.0, speed=10.0):
@@ -209,3 +210,58 @@ def test_sequence_gaps_count_lost_messages_of_one_publisher():
     assert g.see(9, 2) == 0 and g.see(20, 1) == 0  # two publishers: cannot tell; restart
     assert g.see(22, 1) == 1 and g.see(None, 1) == 0
     assert g.lost == 6
+
+
+def test_random_malformed_messages_are_rejected_or_taken_never_an_error(oakland_map):
+    """The node's chain (adapter -> gate -> matcher) on 3,000 messages, each of a valid
+    drive with one field broken at random: every one is taken or rejected with a reason,
+    and every taken one gives finite output."""
+    rng = np.random.default_rng(17)
+    drive = _drive(oakland_map)
+    gate, m = InputGate(), CostMatcher(oakland_map)
+    specials = [math.nan, math.inf, -math.inf, -1.0, 0.0, 1e300, -1e300, 1e-300]
+    reasons = set()
+    for i in range(3000):
+        k = i % len(drive.t)
+        o = odometry(T0 + 60.0 * (i // len(drive.t)) + drive.t[k], *drive.xy[k],
+                     drive.heading_rad[k], 10.0)
+        field = rng.integers(6)
+        v = float(rng.choice(specials)) if rng.random() < 0.5 else float(rng.normal(0, 1e3))
+        if field == 0:
+            o.pose.pose.position.x = v
+        elif field == 1:
+            o.pose.pose.orientation.z = v
+        elif field == 2:
+            c = list(o.pose.covariance)
+            c[int(rng.integers(36))] = v
+            o.pose.covariance = c
+        elif field == 3:
+            c = list(o.twist.covariance)
+            c[int(rng.integers(36))] = v
+            o.twist.covariance = c
+        elif field == 4:
+            o.twist.twist.linear.x = v
+        else:
+            jump = v if math.isfinite(v) else 1e12  # stamps are integers: no NaN
+            o.header.stamp.sec = int(np.clip(o.header.stamp.sec + jump, 0, 2**31 - 1))
+        try:
+            est = estimate_from_odometry(o)
+        except OdometryRejected as exc:
+            reasons.add(exc.reason)
+            continue
+        verdict = gate.check(est)
+        if not verdict.accept:
+            reasons.add(verdict.reason)
+            continue
+        if verdict.restart:
+            m.reset()
+        try:
+            mt = m.update(est)
+        except MatchInputError:
+            reasons.add('matcher_input')
+            continue
+        gate.commit(est, verdict.restart)
+        if mt.xy is not None:
+            assert np.all(np.isfinite(mt.xy)) and np.all(np.isfinite(mt.covariance))
+            assert math.isfinite(mt.confidence)
+    assert {'not_finite', 'covariance_asymmetric', 'future', 'outlier'} <= reasons
