@@ -269,6 +269,7 @@ def test_absurd_gyro_volts_are_rejected_counted_and_the_heading_stays_sane(
     assert counted(drive, 'gyro', 'out_of_range') == len(bad), drive.last_counts()
     _assert_sane(drive)
     assert counted(drive, 'gps', 'gate') <= 2, drive.last_counts()
+    assert any('out_of_range' in c.get('gyro', {}).get('flags', '') for _, c in drive.diags)
 
 
 def test_absurd_imu_yaw_rates_and_bad_rate_covariances_are_rejected_and_counted(
@@ -336,11 +337,35 @@ def _all_counted(drive: Drive, n: int) -> bool:
                + int(c.get(KIND[t], {}).get('rejected', 0)) for t in INPUTS) == n
 
 
+def backward_stream(drive: Drive, topic: str, n: int, rate_hz: float) -> list[Event]:
+    """``n`` copies of ``topic``'s valid messages from ``BAD_FROM_S`` on, sent at
+    ``rate_hz``, each stamped 10 ms before the one before it (a clock running back)."""
+    from rclpy.serialization import deserialize_message
+
+    cls = _msg_class(drive.types[topic])
+    mine = [d for t, tp, d in drive.valid if tp == topic and t >= BAD_FROM_S]
+    out = []
+    for k in range(n):
+        data = mine[min(k, len(mine) - 1)]
+
+        def make(t0, k=k, data=data):
+            msg = deserialize_message(bytes(data), cls)
+            _set_stamp(msg, t0 + BAD_FROM_S - 0.010 * k)
+            return msg
+        out.append(Event(BAD_FROM_S + k / rate_hz + 0.003, topic, make, bad=True))
+    return out
+
+
 def test_stamps_stepping_back_10_ms_do_not_stall_the_node(ros_context, tmp_path):
+    # Before: each step past fusion.reset_jump_s reset the filter (65 resets in 8 s) and
+    # the restarted filter rewound and replayed its history for every later step (2,374
+    # replays of ~21 records: 26x the CPU of the valid data): /diagnostics silent 4.8 s
+    # here (26.5 s on a 900 s drive), heading 178 deg off, 1,287 estimates off the clock.
     drive = simulate_drive()
     bad = []
     for topic in INPUTS:
-        bad += copies(drive, topic, 1, lambda t0, t: t0 + t - 0.010)
+        bad += backward_stream(drive, topic, 800, 100.0)          # 8 s, back to -4 s
+        bad += copies(drive, topic, 2, lambda t0, t: t0 + t - 0.010)   # single steps
     n = len(drive.valid) + len(bad)
     replay(drive, ros_context, tmp_path, bad, name='back',
            settle=lambda d: _all_counted(d, n))

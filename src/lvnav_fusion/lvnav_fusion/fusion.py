@@ -160,8 +160,10 @@ class _Entry:
 class FusionCore:
     """Applies records to a :class:`NavigationEKF` in stamp order (module docstring)."""
 
-    def __init__(self, cfg: Mapping[str, Any], model: FilterModel | None = None) -> None:
+    def __init__(self, cfg: Mapping[str, Any], model: FilterModel | None = None,
+                 keep_innovations: bool = True) -> None:
         self.cfg = cfg
+        self.keep_innovations = keep_innovations    # (a node running for days: False)
         self.model = model or FilterModel.from_config(cfg)
         self.ekf = NavigationEKF(self.model, gate_probability=cfg['filter.gate_probability'])
         self.window_s = float(cfg['filter.reorder_window_s'])
@@ -178,7 +180,7 @@ class FusionCore:
         self.odometer_interval_s = float(cfg['run.filter_period_s'])
         self.counts: dict[str, dict[str, int]] = {}
         self.resets = 0
-        self.innovations: list[Innovation] = []     # final outcomes, each once
+        self.innovations: list[Innovation] = []     # final outcomes, each once (if kept)
         self._history: deque[_Entry] = deque()
         self._held: set[tuple[str, float]] = set()      # (kind, stamp) in the history
         self._aux = _Aux()
@@ -355,7 +357,7 @@ class FusionCore:
 
     def _finalize(self, entry: _Entry) -> None:
         self._held.discard((entry.meas.kind, entry.meas.stamp))
-        if entry.result.innovation is not None:
+        if entry.result.innovation is not None and self.keep_innovations:
             self.innovations.append(entry.result.innovation)
 
     def _count(self, kind: str, result: PushResult, sign: int) -> None:

@@ -11,14 +11,19 @@ at their header stamps; after every input the estimate is published:
 - ``/lvnav/fusion/sensor_errors`` (``diagnostic_msgs/DiagnosticArray``; after every
   input but the gyro's: the error estimates change at measurement updates),
 - ``/diagnostics`` at 1 Hz (node clock): accepted/rejected counts per input and reason,
-  last innovation test ratio, filter health, callback latency (p50/p99 over the last
-  1000 inputs, from entering the callback to the odometry published).
+  ``flags`` (the reasons rejected since the last one), last innovation test ratio,
+  filter health, callback latency (p50/p99 over the last 1000 inputs, from entering the
+  callback to the odometry published).
 
 Works on sim time (``use_sim_time:=true``, ``/clock``) and wall time alike: the filter
 uses only header stamps; the node clock serves the future-stamp check and the
-diagnostics timer. A bad input (NaN, bad covariance, NO_FIX, impossible lat/lon, an
-odometer count going backwards, a duplicate stamp, ...) is rejected, counted and logged
-(the first 5 of each reason, then every 100th); the node keeps running.
+diagnostics timer. A bad input (NaN, bad covariance, NO_FIX, impossible lat/lon, a gyro
+beyond full scale, a map pose in another frame, an odometer count going backwards, a
+stale, future or duplicate stamp, a burst, ...) is rejected, counted and logged (the
+first 5 of each reason, then every 100th); the node keeps running and never resets on
+one bad stamp. Every limit and reason: docs/input_limits.md. The checks that need no
+other record (``FusionCore.screen``: future stamps, values, physical limits) run on
+arrival, so such a message is counted at once and never waits in the merge.
 
 Input ordering: each topic arrives in stamp order, but the executor takes one message
 per ready topic in turn, so under load a 10 Hz gyro backlog falls seconds behind a 2 Hz
@@ -35,8 +40,8 @@ The node spins rclpy's ``EventsExecutor`` where rclpy has it (``node_runner.run_
 
 Parameters: every configuration key by its dotted name, ``preset``, ``config_file``
 (as ``sim_node``), ``input_reliability`` (``reliable`` | ``best_effort``, default
-``reliable``), ``input_merge_max_wait_s`` (default 2.0) and ``input_flush_idle_s``
-(default 0.5).
+``reliable``), ``input_merge_max_wait_s`` (default 2.0, [0.01, 3600]) and
+``input_flush_idle_s`` (default 0.5, [0.01, 60]); out of range: one line, exit 2.
 """
 
 from __future__ import annotations
@@ -114,7 +119,8 @@ class EkfNode(Node):
             raise ConfigError(f'input_reliability: {reliability!r} is not reliable or '
                               'best_effort')
         self.cfg, _ = config_from_parameters(overrides)
-        self.core = FusionCore(self.cfg)
+        self.core = FusionCore(self.cfg, keep_innovations=False)
+        self.counts_before: dict[str, dict[str, int]] = {}   # at the last /diagnostics
         self.datum: tuple[float, float, float] | None = None
         self.rejections: dict[tuple[str, str], int] = {}
         self.latency_s: deque[float] = deque(maxlen=1000)
@@ -268,7 +274,14 @@ class EkfNode(Node):
             extra['latency_p50_ms'] = float(np.percentile(lat, 50))
             extra['latency_p99_ms'] = float(np.percentile(lat, 99))
         t_ns = max(self.get_clock().now().nanoseconds, 0)
-        msg = diagnostics_message(self.core.summary(), t_ns, self.core.initialized,
+        summary = self.core.summary()
+        for kind, counts in self.core.counts.items():     # PX4-style: conditions seen now
+            before = self.counts_before.get(kind, {})
+            summary[kind]['flags'] = ','.join(
+                key[len('rejected_'):] for key, n in counts.items()
+                if key.startswith('rejected_') and n > before.get(key, 0))
+        self.counts_before = {k: dict(v) for k, v in self.core.counts.items()}
+        msg = diagnostics_message(summary, t_ns, self.core.initialized,
                                   self.core.estimate(), extra)
         self.diag_pub.publish(serialize(msg))
 
