@@ -69,6 +69,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.serde import SerdeError
 from rosbags.typesys import get_types_from_msg
 from rosbags.typesys.store import Typestore
 from rosbags.typesys.stores import ros2_jazzy
@@ -922,15 +923,19 @@ class BagReader:
         return normalize_msgtype(msgtype) in self.typestore.fielddefs
 
     def deserialize(self, data: bytes, msgtype: str) -> Any:
-        """Decode CDR bytes into a rosbags message dataclass."""
+        """Decode CDR bytes into a rosbags message dataclass. Bytes that do not decode
+        (damage a chunk without CRC does not reveal) raise :class:`BagCorruptError`."""
         store = self._store if self._store is not None else self.typestore
-        if msgtype in store.fielddefs:  # the fast path: a type name as the bag spells it
+        if msgtype not in store.fielddefs:  # else the fast path: the type as the bag spells it
+            msgtype = normalize_msgtype(msgtype)
+            if msgtype not in store.fielddefs:
+                why = self._undecodable.get(msgtype, 'unknown type')
+                raise BagTypeError(f'cannot decode {msgtype}: {why}')
+        try:
             return store.deserialize_cdr(data, msgtype)
-        msgtype = normalize_msgtype(msgtype)
-        if msgtype not in store.fielddefs:
-            why = self._undecodable.get(msgtype, 'unknown type')
-            raise BagTypeError(f'cannot decode {msgtype}: {why}')
-        return store.deserialize_cdr(data, msgtype)
+        except (SerdeError, UnicodeDecodeError) as exc:
+            raise BagCorruptError(self.path, None, f'a {msgtype} message does not decode '
+                                  f'({_one_line(exc)})', recoverable=False) from None
 
     def config_text(self) -> str | None:
         """The last ``/lvnav/config`` YAML text in the bag, or None."""

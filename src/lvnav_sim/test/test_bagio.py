@@ -257,6 +257,130 @@ def test_a_directory_without_metadata_yaml_is_read_from_its_mcap_files(tmp_path)
     assert bagio.list_topics(bag)['/lvnav/gyro/volts'] == ('geometry_msgs/msg/Vector3Stamped', 10)
 
 
+def test_a_garbage_metadata_yaml_is_named_and_recover_reads_the_mcap(tmp_path):
+    bag = _write_demo_bag(tmp_path / 'b', n_gyro=10, n_fix=2)
+    (bag / 'metadata.yaml').write_text('{{{ [\n\x00', encoding='utf-8')
+    with pytest.raises(bagio.BagCorruptError,
+                       match=r'b/metadata\.yaml: does not parse \(ReaderError: [^\n]*\) '
+                             r'\(open with recover=True') as err:
+        bagio.BagReader(bag)
+    assert '\n' not in str(err.value)
+    with bagio.BagReader(bag, recover=True) as r:
+        assert r.topics['/lvnav/gyro/volts'].count == 10
+        assert sum(1 for _ in r.messages()) == 13
+        assert any('metadata.yaml: does not parse' in p and 'reading the .mcap files' in p
+                   for p in r.problems)
+
+
+def test_metadata_naming_a_missing_file_and_recover_reads_what_is_there(tmp_path):
+    bag = _write_demo_bag(tmp_path / 'b', n_gyro=10, n_fix=2)
+    next(bag.glob('*.mcap')).rename(bag / 'other.mcap')
+    with pytest.raises(bagio.BagCorruptError, match=r"metadata\.yaml: files listed in it are "
+                                                    r"missing: \['.*b/b\.mcap'\] \(open with"):
+        bagio.BagReader(bag)
+    assert bagio.list_topics(bag, recover=True)['/lvnav/gyro/volts'][1] == 10
+
+
+@pytest.mark.parametrize(('content', 'reason'), [
+    (b'', r'not an MCAP file \(empty, 0 bytes\) at byte offset 0$'),
+    (b'hello\n' * 20, r'not an MCAP file \(bad magic bytes at the start\) at byte offset 0$'),
+    (b'SQLite format 3\x00' + bytes(100), r'not an MCAP file but a rosbag2 SQLite3 file; '
+                                          r'convert it with `rosbags-convert --src .* --dst DIR '
+                                          r'--dst-storage mcap`'),
+])
+def test_a_file_that_is_no_bag_says_what_it_is_and_offers_no_recover(tmp_path, content, reason):
+    path = tmp_path / 'x.mcap'
+    path.write_bytes(content)
+    for recover in (False, True):
+        with pytest.raises(bagio.BagCorruptError, match=r'x\.mcap: ' + reason) as err:
+            bagio.BagReader(path, recover=recover).open()
+        assert not err.value.recoverable
+
+
+def test_no_bag_is_a_bag_not_found_error_and_a_file_not_found_error(tmp_path):
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(bagio.BagNotFoundError, match=r'holds no metadata\.yaml and no \.mcap'):
+        bagio.BagReader(tmp_path / 'empty')
+    with pytest.raises(FileNotFoundError):
+        bagio.BagReader(tmp_path / 'empty')
+    assert issubclass(bagio.BagNotFoundError, bagio.BagError)
+
+
+def test_bytes_that_do_not_decode_are_a_corrupt_bag_error(tmp_path):
+    bag = _write_demo_bag(tmp_path / 'b', n_gyro=1, n_fix=1)
+    with bagio.BagReader(bag) as r, pytest.raises(
+            bagio.BagCorruptError, match=r'b: a sensor_msgs/msg/NavSatFix message does not '
+                                         r'decode \(SerdeError: '):
+        r.deserialize(b'\x00\x01\x00\x00\x07', 'sensor_msgs/msg/NavSatFix')
+
+
+# --- ROS 1 bags ---------------------------------------------------------------------------
+
+_ROS1_POINT_MSG = 'float64 x\nfloat64 y\nstring label\n'
+
+
+def _write_ros1_bag(path: Path) -> Path:
+    """A real ROS 1 bag (rosbags' rosbag1 Writer, ROS 1 Noetic definitions): ten fixes,
+    a latched string, and a type outside Jazzy defined only by the bag."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ros1 = get_typestore(Stores.ROS1_NOETIC)
+    ros1.register(get_types_from_msg(_ROS1_POINT_MSG, 'my_msgs/msg/Point2'))
+    R = ros1.types
+    with Writer(path) as w:
+        fix = w.add_connection('/fix', 'sensor_msgs/msg/NavSatFix', typestore=ros1)
+        note = w.add_connection('/note', 'std_msgs/msg/String', typestore=ros1, latching=1)
+        point = w.add_connection('/point', 'my_msgs/msg/Point2', typestore=ros1)
+        w.write(note, 0, ros1.serialize_ros1(R['std_msgs/msg/String']('hello'),
+                                             'std_msgs/msg/String'))
+        for i in range(10):
+            header = R['std_msgs/msg/Header'](i, R['builtin_interfaces/msg/Time'](i, 5), 'gps')
+            msg = R['sensor_msgs/msg/NavSatFix'](
+                header, R['sensor_msgs/msg/NavSatStatus'](0, 1), 37.0 + i, -122.0, 1.0,
+                np.arange(9.0), 2)
+            w.write(fix, i * 10**9, ros1.serialize_ros1(msg, 'sensor_msgs/msg/NavSatFix'))
+        w.write(point, 5 * 10**9, ros1.serialize_ros1(
+            R['my_msgs/msg/Point2'](1.5, -2.0, 'p'), 'my_msgs/msg/Point2'))
+    return path
+
+
+def test_a_ros1_bag_is_read_as_its_rosbag2_conversion_would_be(tmp_path):
+    bag = _write_ros1_bag(tmp_path / 'drive.bag')
+    with bagio.BagReader(bag) as r:
+        assert {n: (t.msgtype, t.count) for n, t in r.topics.items()} == {
+            '/fix': ('sensor_msgs/msg/NavSatFix', 10), '/note': ('std_msgs/msg/String', 1),
+            '/point': ('my_msgs/msg/Point2', 1)}
+        assert r.topics['/note'].qos == [bagio.QOS_LATCHED]
+        assert (r.start_ns, r.end_ns) == (0, 9 * 10**9)
+        fixes = [r.deserialize(m.data, m.msgtype) for m in r.messages(topics=['/fix'])]
+        assert [f.latitude for f in fixes] == [37.0 + i for i in range(10)]
+        assert (fixes[3].header.stamp.sec, fixes[3].header.stamp.nanosec,
+                fixes[3].header.frame_id) == (3, 5, 'gps')
+        assert list(fixes[3].position_covariance) == list(np.arange(9.0))
+        point = next(r.messages(topics=['/point']))
+        p = r.deserialize(point.data, point.msgtype)
+        assert (p.x, p.y, p.label) == (1.5, -2.0, 'p')
+        assert [m.t_ns for m in r.messages(start_ns=4 * 10**9, stop_ns=6 * 10**9)] == \
+            [4 * 10**9, 5 * 10**9, 5 * 10**9]
+
+
+def test_a_ros1_bag_copies_into_a_rosbag2_bag(tmp_path):
+    bag = _write_ros1_bag(tmp_path / 'drive.bag')
+    n, skipped = bagio.copy_bag(bag, tmp_path / 'copy')
+    assert (n, skipped) == (12, {})
+    with RosbagsReader(tmp_path / 'copy') as r:
+        assert r.message_count == 12
+
+
+def test_a_cut_ros1_bag_is_named(tmp_path):
+    bag = _write_ros1_bag(tmp_path / 'drive.bag')
+    cut = tmp_path / 'cut.bag'
+    cut.write_bytes(bag.read_bytes()[:600])
+    with pytest.raises(bagio.BagCorruptError, match=r'cut\.bag: unreadable ROS 1 bag \('):
+        bagio.BagReader(cut).open()
+
+
 # --- bags written by other tools --------------------------------------------------------
 
 def test_real_husky_bag_lists_its_three_topics():
