@@ -434,7 +434,7 @@ def test_map_matched_poses_in_another_frame_are_rejected_and_counted(ros_context
                 m.header.frame_id = frame
                 x, y, _ = drive.truth_at(t)
                 m.pose.pose.position.x, m.pose.pose.position.y = (x, y) if j == 0 else \
-                    (x + 400.0, y - 300.0)                 # another frame's origin
+                    (x + 3.0, y - 2.0)    # another frame, a few metres from map's origin
                 m.pose.pose.orientation.w = 1.0
                 cov = [0.0] * 36
                 cov[0] = cov[7] = 4.0
