@@ -79,6 +79,22 @@ def test_fuse_inputs_the_configuration_does_not_enable(sim_bag, tmp_path):
     assert 'it enables: gps, gyro, odometer' in line
 
 
+def test_montecarlo_at_must_be_a_time():
+    proc = _lvnav('montecarlo', '--preset', 'sa-off', '--runs', '2', '--json', '-',
+                  '--at', '100', 'nan')
+    assert proc.returncode == 2
+    assert "argument --at: 'nan' is not a finite number" in _one_line(proc)
+
+
+@pytest.mark.parametrize('option', ['--fix-sigma', '--max-segment'])
+@pytest.mark.parametrize('value', ['0', '-3', 'nan'])
+def test_mapmatch_sigma_and_segment_must_be_positive(tmp_path, option, value):
+    proc = _lvnav('mapmatch', '--map', tmp_path / 'm.geojson', '--fixes', tmp_path / 't.csv',
+                  '--json', tmp_path / 'o.json', f'{option}={value}')
+    assert proc.returncode == 2
+    assert f'argument {option}: ' in _one_line(proc)
+
+
 def test_budget_recover_needs_a_bag(tmp_path):
     proc = _lvnav('budget', '--preset', 'gm-example', '--recover', '--json', tmp_path / 'b')
     assert proc.returncode == 2

@@ -54,6 +54,8 @@ def main(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add ``montecarlo`` to the ``lvnav`` command (entry point ``lvnav.commands``)."""
+    from lvnav_sim.cli import seconds
+
     p = subparsers.add_parser(
         'montecarlo',
         help='Monte Carlo cross-check of the error budget (N seeded simulated runs)',
@@ -64,7 +66,7 @@ def register(subparsers) -> None:
     )
     p.add_argument('--preset', required=True, help='land-vehicle preset (sa-off, dgps, ...)')
     p.add_argument('--runs', type=int, required=True, help='number of seeded runs (>= 2)')
-    p.add_argument('--at', type=float, action='extend', nargs='+', metavar='SECONDS',
+    p.add_argument('--at', type=seconds, action='extend', nargs='+', metavar='SECONDS',
                    help='evaluation times (--at 1299.5 1500, or repeated; default: the '
                         'last step before and the end of each outage)')
     p.add_argument('--set', action='append', metavar='KEY=VALUE',

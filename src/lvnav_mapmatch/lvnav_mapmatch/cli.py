@@ -34,6 +34,8 @@ __all__ = ['match_track', 'register']
 
 
 def register(subparsers) -> None:
+    from lvnav_sim.cli import positive
+
     p = subparsers.add_parser('mapmatch', help='map-match a recorded track (CSV, GPX, bag)',
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -44,11 +46,12 @@ def register(subparsers) -> None:
     p.add_argument('--fix-topic', default=None, help='NavSatFix topic in a bag (default: first)')
     p.add_argument('--odom-topic', default='auto',
                    help="nav_msgs/Odometry topic in a bag ('auto': the first; 'none': ignore)")
-    p.add_argument('--fix-sigma', type=float, default=10.0,
+    p.add_argument('--fix-sigma', type=positive, default=10.0,
                    help='fix error sigma per axis when the track does not say (m)')
     p.add_argument('--datum', type=float, nargs=2, metavar=('LAT', 'LON'), default=None,
                    help='ENU datum (default: the centre of the map)')
-    p.add_argument('--max-segment', type=float, default=20.0, help='map segment length (m)')
+    p.add_argument('--max-segment', type=positive, default=20.0,
+                   help='map segment length (m)')
     p.add_argument('--no-baseline', action='store_true', help='skip the HMM baseline')
     p.add_argument('--recover', action='store_true',
                    help='match the readable part of a truncated or corrupt bag')
