@@ -84,7 +84,7 @@ def test_table_6_5_within_three_points_and_five_percent(base, preset):
 
 def test_table_6_5_agrees_to_two_points_in_every_cell(base):
     """The reading of Tables A.1-A.3 was chosen from the text; this records how well it
-    does: every share within 1.7 points (validation.md lists the 55 candidates)."""
+    does: every share within 1.7 points (validation.md lists the 53 candidates)."""
     worst = max(abs(_pct(_states(base[p])['heading'], g) - t)
                 for p in COLUMNS for g, t in zip(GYRO_ROWS, TABLE_6_5[p][1:], strict=True))
     assert worst < 2.0
