@@ -449,11 +449,12 @@ def test_map_matched_poses_in_another_frame_are_rejected_and_counted(ros_context
 
 
 # ------------------------------------------------------ out-of-range node parameters
-@pytest.mark.parametrize('param, allowed', [
-    ('input_flush_idle_s:=-1.0', 'input_flush_idle_s'),
-    ('input_merge_max_wait_s:=0.0', 'input_merge_max_wait_s'),
+@pytest.mark.parametrize('param, allowed, says', [
+    ('input_flush_idle_s:=-1.0', 'input_flush_idle_s', 'must be in [0.01, 60] s'),
+    ('input_merge_max_wait_s:=0.0', 'input_merge_max_wait_s', 'must be in [0.01, 3600] s'),
+    ('input_merge_max_wait_s:=abc', 'input_merge_max_wait_s', 'expected a number'),
 ])
-def test_an_out_of_range_node_parameter_exits_2_with_one_line(tmp_path, param, allowed):
+def test_an_out_of_range_node_parameter_exits_2_with_one_line(tmp_path, param, allowed, says):
     log = tmp_path / 'ekf.log'
     proc = launch('lvnav_fusion', 'ekf_node', log_path=log, ros_args=['-p', param])
     try:
@@ -463,4 +464,4 @@ def test_an_out_of_range_node_parameter_exits_2_with_one_line(tmp_path, param, a
     text = log.read_text(errors='replace')
     assert code == 2, text
     lines = [ln for ln in text.splitlines() if allowed in ln]
-    assert len(lines) == 1 and 'must be' in lines[0], text
+    assert len(lines) == 1 and says in lines[0], text

@@ -90,7 +90,10 @@ def node_parameter(overrides: dict[str, Any], name: str) -> float:
     """Pop the node parameter ``name`` (seconds) from ``overrides``; ConfigError naming it
     and its range when it is out of range."""
     default, low, high = NODE_RANGES[name]
-    value = float(overrides.pop(name, default))
+    value = overrides.pop(name, default)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f'{name}: expected a number of seconds, got {value!r}')
+    value = float(value)
     if not low <= value <= high:          # NaN fails too
         raise ConfigError(f'{name}: {value!r} is out of range; must be in [{low:g}, {high:g}] s')
     return value
