@@ -55,7 +55,7 @@ def _counts(diag) -> dict[str, dict[str, str]]:
 @dataclass
 class Event:
     """One message to send ``t`` s after the drive's start: ``topic`` and ``make(t0)``
-    returning CDR bytes or an rclpy message (``t0``: the wall time of the drive's start)."""
+    returning CDR bytes or an rclpy message (``t0``: the stamp of the drive's start)."""
 
     t: float
     topic: str
@@ -71,7 +71,8 @@ class Drive:
     truth: Any
     valid: list[tuple[float, str, bytes]]            # (t s, topic, CDR)
     types: dict[str, Any]
-    t0: float = 0.0
+    t0: float = 0.0                                   # stamp of the drive's start (s)
+    wall0: float = 0.0                                # wall time of the drive's start
     estimates: list[tuple[float, float, float, float, float]] = field(default_factory=list)
     diags: list[tuple[float, dict]] = field(default_factory=list)   # (wall, counts)
     sent_bad: int = 0
@@ -137,10 +138,13 @@ def _msg_class(msgtype: str):
 
 
 def replay(drive: Drive, ros_context, tmp_path, bad: list[Event], node_args=(),
-           settle: Callable[[Drive], bool] | None = None, name='probe') -> Drive:
+           settle: Callable[[Drive], bool] | None = None, name='probe',
+           stamp_base: float | None = None) -> Drive:
     """Start ekf_node, send the drive's valid messages and ``bad`` at their times on the
-    wall clock (each stamped ``t0 + t``), collect the estimates and diagnostics; after the
-    drive wait (up to 20 s) until ``settle(drive)``; stop the node."""
+    wall clock (each stamped ``t0 + t``: ``t0`` the wall time of the start, or
+    ``stamp_base``, a data clock the node clock does not bound), collect the estimates
+    and diagnostics; after the drive wait (up to 20 s) until ``settle(drive)``; stop the
+    node."""
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
@@ -179,9 +183,10 @@ def replay(drive: Drive, ros_context, tmp_path, bad: list[Event], node_args=(),
         events = [Event(t, topic, (lambda t0, d=data, t=t: _restamp(d, t0 + t)))
                   for t, topic, data in drive.valid] + bad
         events.sort(key=lambda e: e.t)            # stable: a bad one after the valid one
-        drive.t0 = t0 = time.time() + 0.5
+        drive.wall0 = wall0 = time.time() + 0.5
+        drive.t0 = t0 = wall0 if stamp_base is None else stamp_base
         for ev in events:
-            while (wait := t0 + ev.t - time.time()) > 0:
+            while (wait := wall0 + ev.t - time.time()) > 0:
                 ex.spin_once(timeout_sec=min(wait, 0.005))
             pubs[ev.topic].publish(ev.make(t0))
             drive.sent_bad += ev.bad
@@ -369,8 +374,8 @@ def test_stamps_stepping_back_10_ms_do_not_stall_the_node(ros_context, tmp_path)
     n = len(drive.valid) + len(bad)
     replay(drive, ros_context, tmp_path, bad, name='back',
            settle=lambda d: _all_counted(d, n))
-    walls = [w for w, _ in drive.diags if drive.t0 <= w <= drive.t0 + DRIVE_S]
-    gaps = np.diff([drive.t0, *walls, drive.t0 + DRIVE_S])
+    walls = [w for w, _ in drive.diags if drive.wall0 <= w <= drive.wall0 + DRIVE_S]
+    gaps = np.diff([drive.wall0, *walls, drive.wall0 + DRIVE_S])
     assert gaps.max() < 3.0, f'/diagnostics silent for {gaps.max():.1f} s'
     assert _all_counted(drive, n), (n, drive.last_counts())
     assert drive.last_counts()['filter']['resets'] == '0'
@@ -403,16 +408,19 @@ def test_a_1_khz_burst_of_each_input_leaves_the_estimate_sane(ros_context, tmp_p
 
 
 # -------------------------------------------------------------------- 5. future stamps
-def test_future_stamps_are_counted_while_other_data_flows(ros_context, tmp_path):
+@pytest.mark.parametrize('stamp_base', [None, 1000.0], ids=['node_clock', 'data_clock'])
+def test_future_stamps_are_counted_while_other_data_flows(ros_context, tmp_path, stamp_base):
+    # data_clock: stamps far behind the node's wall clock (a bag replayed without /clock),
+    # so only the data's own clock says +11.6 days is in the future
     drive = simulate_drive()
     bad = []
     for topic in INPUTS:
         bad += copies(drive, topic, 2, lambda t0, t: t0 + t + 1e6, from_s=BAD_FROM_S,
                       offset_s=0.003)
     early = [b for b in bad if b.t < DRIVE_S - 2.0]
-    replay(drive, ros_context, tmp_path, bad, name='future',
+    replay(drive, ros_context, tmp_path, bad, name='future', stamp_base=stamp_base,
            settle=lambda d: _total(d, 'future') == len(bad))
-    during = [c for w, c in drive.diags if w < drive.t0 + DRIVE_S]
+    during = [c for w, c in drive.diags if w < drive.wall0 + DRIVE_S]
     seen = sum(int(during[-1].get(KIND[t], {}).get('rejected_future', 0)) for t in INPUTS)
     assert seen >= len(early), f'{seen} of {len(early)} counted before the input stopped'
     assert _total(drive, 'future') == len(bad), drive.last_counts()

@@ -36,12 +36,15 @@ period ``1 / <sensor>.rate_hz`` of it: a burst), ``gate`` (innovation test).
 reject at arrival, before any queue).
 
 A stale record never resets the filter by itself: one far back (more than
-``fusion.reset_jump_s`` behind the newest stamp) is only a restart candidate. The
-source restarted (a bag looping) when such candidates form one sequence (consecutive
-ones less than ``fusion.reset_jump_s`` apart) spanning ``fusion.restart_confirm_s`` of
-their own stamps while no record newer than the newest arrived; then the filter resets
-cleanly and the held candidates are applied from the start. Single bad stamps between
-valid data (stamp 0, 1901, days old) are rejected as ``stale`` and change nothing.
+``fusion.reset_jump_s`` behind the newest stamp), or far ahead (that much ahead of it:
+``future`` even when no receiver clock bounds it, e.g. a bag replayed without
+``/clock``), is only a restart candidate. The source restarted (a bag looping, a
+simulator restarted, every input resuming after a gap) when such candidates form one
+sequence (consecutive ones less than ``fusion.reset_jump_s`` apart) spanning
+``fusion.restart_confirm_s`` of their own stamps while no record newer than the newest
+arrived; then the filter resets cleanly and the held candidates are applied from the
+start. Single bad stamps between valid data (stamp 0, 1901, days old or ahead) are
+rejected as ``stale`` or ``future`` and change nothing.
 
 Initialization: the first position fix starts the filter once a heading is known (a
 heading record, or the course between two fixes at least ``fusion.init_distance_m``
@@ -185,7 +188,7 @@ class FusionCore:
         self._held: set[tuple[str, float]] = set()      # (kind, stamp) in the history
         self._aux = _Aux()
         self._newest: float | None = None
-        self._restart: deque[tuple[Measurement, float | None]] = deque(
+        self._restart: deque[tuple[Measurement, float | None, str]] = deque(
             maxlen=_MAX_RESTART_HELD)
         self._restart_span = (0.0, 0.0)     # stamps of the held candidates, min and max
 
@@ -233,7 +236,9 @@ class FusionCore:
         stamp = meas.stamp
         newest = self._newest
         if newest is not None and stamp < newest - self.window_s:
-            return self._stale(meas, now)
+            return self._candidate(meas, now, 'stale')
+        if self.ahead(stamp):
+            return self._candidate(meas, now, 'future')
         if (kind, stamp) in self._held:
             return self._reject(kind, 'duplicate')
         if self._too_fast(kind, stamp):
@@ -247,6 +252,11 @@ class FusionCore:
         self._newest = max(stamp, newest if newest is not None else stamp)
         self._trim()
         return result
+
+    def ahead(self, stamp: float) -> bool:
+        """Whether ``stamp`` is more than ``fusion.reset_jump_s`` ahead of the newest
+        applied stamp (the data clock): ``future`` unless it starts a confirmed jump."""
+        return self._newest is not None and stamp > self._newest + self.reset_jump_s
 
     def flush(self) -> None:
         """Finalize every record still held for reordering (end of a bag)."""
@@ -287,18 +297,19 @@ class FusionCore:
         seen.append(stamp)
         return burst
 
-    def _stale(self, meas: Measurement, now: float | None) -> PushResult:
-        """Reject a record behind the window; one far behind is a restart candidate, and
-        enough of them in one sequence confirm a restart (module docstring)."""
-        result = self._reject(meas.kind, 'stale')
-        if meas.stamp >= self._newest - self.reset_jump_s:
+    def _candidate(self, meas: Measurement, now: float | None, reason: str) -> PushResult:
+        """Reject a record behind the window (``stale``) or far ahead of the data clock
+        (``future``); one more than ``fusion.reset_jump_s`` away is a restart candidate,
+        and enough of them in one sequence confirm a restart (module docstring)."""
+        result = self._reject(meas.kind, reason)
+        if abs(meas.stamp - self._newest) <= self.reset_jump_s:
             return result                                   # late, not a restart
         held = self._restart
         if held and abs(meas.stamp - held[-1][0].stamp) > self.reset_jump_s:
             held.clear()              # not the sequence held so far: a bad stamp, again
         if not held:
             self._restart_span = (meas.stamp, meas.stamp)
-        held.append((meas, now))
+        held.append((meas, now, reason))
         lo, hi = self._restart_span
         lo, hi = min(lo, meas.stamp), max(hi, meas.stamp)
         self._restart_span = (lo, hi)
@@ -306,8 +317,8 @@ class FusionCore:
             return result
         records = list(held)
         self.reset()
-        for m, t in records:          # they were counted stale: apply them afresh
-            self._count(m.kind, PushResult(False, 'stale'), -1)
+        for m, t, why in records:     # they were counted rejected: apply them afresh
+            self._count(m.kind, PushResult(False, why), -1)
             result = self.push(m, t)
         return result
 

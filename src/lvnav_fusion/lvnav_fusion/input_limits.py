@@ -48,7 +48,8 @@ REASONS: dict[str, str] = {
                    'limits.max_yaw_rate_rad_s, speed (odometer or twist) over '
                    'limits.max_speed_m_s, an odometer interval of zero length',
     # time (fusion.FusionCore)
-    'future': 'stamped more than fusion.max_future_s ahead of the receiver clock',
+    'future': 'stamped more than fusion.max_future_s ahead of the receiver clock, or '
+              'more than fusion.reset_jump_s ahead of the newest applied stamp',
     'stale': 'stamped more than filter.reorder_window_s behind the newest applied stamp '
              '(never resets the filter by itself)',
     'duplicate': 'the same input and stamp a second time',

@@ -140,6 +140,25 @@ def test_a_restart_is_confirmed_by_its_own_sequence_and_applied_from_its_start()
     assert 'rejected_stale' not in core.counts['gps'] or core.counts['gps']['rejected_stale'] == 0
 
 
+@pytest.mark.parametrize('ahead', [1e6, 10.0])
+def test_a_stamp_far_ahead_of_the_data_clock_is_future_without_a_receiver_clock(ahead):
+    recs = _drive()
+    mixed, n = _with_bad(recs, lambda r, k: Measurement(r.kind, r.stamp + ahead, r.value,
+                                                      r.cov), every=3)
+    core = _fuse(mixed)
+    assert core.resets == 0
+    assert sum(c.get('rejected_future', 0) for c in core.counts.values()) == n
+    _same(core, _fuse(recs))
+
+
+def test_every_input_resuming_after_a_gap_is_a_restart_from_there():
+    recs = _drive(10.0)
+    later = [Measurement(r.kind, r.stamp + 100.0, r.value, r.cov) for r in _drive(5.0)]
+    core = _fuse(recs + later)
+    assert core.resets == 1
+    _same(core, _fuse(later))
+
+
 def test_a_future_stamp_is_rejected_by_the_screen_before_any_queue():
     core = _fuse(_drive(2.0))
     meas = Measurement.of('gps', 2.0 + 1e6, [0.0, 20.0])

@@ -182,6 +182,9 @@ class EkfNode(Node):
         if reason:       # future stamps, limits, ...: counted now, never queued
             self._count_rejection(name, reason, f'{name} at {meas.stamp:.3f} s: {reason}')
             return
+        if self.core.ahead(meas.stamp):   # far ahead of the data clock: the core decides
+            self._apply_now(name, meas, now, start)     # now (future, or a jump confirmed)
+            return
         self._note_stamp(name, meas.stamp)
         heapq.heappush(self.pending, (meas.stamp, next(self.seq), name, meas, start))
         self._drain(self._merge_horizon(), now)
@@ -225,6 +228,14 @@ class EkfNode(Node):
             update = update or meas.kind != 'gyro'
         if last_start is not None:
             self._publish_estimate(last_start, update)
+
+    def _apply_now(self, name: str, meas: Any, now: float, start: float) -> None:
+        """Push past the merge; publish if the estimate moved (a confirmed jump)."""
+        before = self.core.estimate()
+        self._apply(name, meas, now)
+        after = self.core.estimate()
+        if after is not None and (before is None or after.stamp != before.stamp):
+            self._publish_estimate(start, True)
 
     def _apply(self, name: str, meas: Any, now: float) -> None:
         result = self.core.push(meas, now=now if now > 0 else None)
