@@ -335,6 +335,25 @@ def test_old_stamps_are_rejected_as_stale_without_resets_or_off_clock_output(
     _assert_sane(drive)
 
 
+def test_a_drive_played_twice_is_one_restart_and_the_second_play_is_followed(
+        ros_context, tmp_path):
+    # the other side of "old stamps never reset": a source that really restarts (a bag
+    # looping) is one reset, and the second play is fused like the first
+    drive = simulate_drive()
+    half = DRIVE_S / 2
+    first = [(t, tp, d) for t, tp, d in drive.valid if t < half]
+    drive.valid = first
+    again = [Event(t + half, tp, (lambda t0, d=d, t=t: _restamp(d, t0 + t)))
+             for t, tp, d in first]
+    replay(drive, ros_context, tmp_path, again, name='twice',
+           settle=lambda d: d.last_counts().get('filter', {}).get('resets') == '1'
+           and len(d.estimates) and d.estimates[-1][0] - d.t0 > half - 1.0)
+    assert drive.last_counts()['filter']['resets'] == '1', drive.last_counts()
+    second = [e for e in drive.estimates if e[4] > drive.wall0 + half + 2.0]
+    assert second and max(e[0] for e in second) - drive.t0 > half - 1.0
+    _assert_sane(drive)
+
+
 # ------------------------------------------------- 3. stamps stepping back 10 ms
 def _all_counted(drive: Drive, n: int) -> bool:
     c = drive.last_counts()
