@@ -74,6 +74,8 @@ from rosbags.typesys import get_types_from_msg
 from rosbags.typesys.store import Typestore
 from rosbags.typesys.stores import ros2_jazzy
 
+from lvnav_sim.errors import one_line
+
 __all__ = [
     'CONFIG_TOPIC',
     'CONFIG_TYPE',
@@ -520,7 +522,7 @@ class _McapFile:
         try:
             return _parse_chunk(body)
         except Exception as exc:
-            self._fail(pos, f'corrupt chunk ({_one_line(exc)})')
+            self._fail(pos, f'corrupt chunk ({one_line(exc, with_type=True)})')
             return []
 
     def _scan_all(self, f: BinaryIO) -> None:
@@ -624,7 +626,8 @@ class _Ros1File:
             self._reader = Reader(self.path)
             self._reader.open()
         except ReaderError as exc:
-            raise BagCorruptError(self.path, None, f'unreadable ROS 1 bag ({_one_line(exc)})',
+            why = one_line(exc, with_type=True)
+            raise BagCorruptError(self.path, None, f'unreadable ROS 1 bag ({why})',
                                   recoverable=False) from None
         for conn in self._reader.connections:
             msgdef = self._register(conn)
@@ -648,8 +651,9 @@ class _Ros1File:
                                   if k not in self._store.fielddefs})
             return self._store.generate_msgdef(conn.msgtype, ros_version=2)[0]
         except Exception as exc:  # rosbags raises several parser error types
+            why = one_line(exc, with_type=True)
             self.problems.append(f'{self.path.name}: skipping {conn.topic}: the definition '
-                                 f'of {conn.msgtype} does not parse ({_one_line(exc)})')
+                                 f'of {conn.msgtype} does not parse ({why})')
             return None
 
     def messages(self, chan_ids: set[int], start: int, stop: int
@@ -664,7 +668,8 @@ class _Ros1File:
                                                       stop=stop):
                 yield t, conn.id, bytes(to_cdr(raw, conn.msgtype))
         except ReaderError as exc:
-            raise BagCorruptError(self.path, None, f'unreadable ROS 1 bag ({_one_line(exc)})',
+            why = one_line(exc, with_type=True)
+            raise BagCorruptError(self.path, None, f'unreadable ROS 1 bag ({why})',
                                   recoverable=False) from None
 
 
@@ -737,12 +742,6 @@ def not_mcap_reason(path: Path, head: bytes) -> str:
     return 'not an MCAP file (bad magic bytes at the start)'
 
 
-def _one_line(exc: BaseException) -> str:
-    """``Type: message`` on one line (YAML errors span several)."""
-    text = ' '.join(str(exc).split())
-    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
-
-
 def _bag_files(path: Path, recover: bool = False, problems: list[str] | None = None
                ) -> tuple[list[Path], dict[str, Any] | None]:
     """The MCAP files of a bag (directory with or without metadata.yaml, or one file).
@@ -776,7 +775,8 @@ def _metadata_files(path: Path, meta_path: Path) -> tuple[list[Path], dict[str, 
         storage = info.get('storage_identifier', 'mcap')
         names = [Path(p).name for p in info['relative_file_paths']]
     except (yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
-        raise BagCorruptError(meta_path, None, f'does not parse ({_one_line(exc)})') from None
+        why = one_line(exc, with_type=True)
+        raise BagCorruptError(meta_path, None, f'does not parse ({why})') from None
     if storage != 'mcap':
         hint = (f'; convert it with `rosbags-convert --src {path} --dst DIR '
                 '--dst-storage mcap`' if storage == 'sqlite3' else '')
@@ -935,7 +935,7 @@ class BagReader:
             return store.deserialize_cdr(data, msgtype)
         except (SerdeError, UnicodeDecodeError) as exc:
             raise BagCorruptError(self.path, None, f'a {msgtype} message does not decode '
-                                  f'({_one_line(exc)})', recoverable=False) from None
+                                  f'({one_line(exc, with_type=True)})', recoverable=False) from None
 
     def config_text(self) -> str | None:
         """The last ``/lvnav/config`` YAML text in the bag, or None."""

@@ -24,6 +24,8 @@ from collections.abc import Sequence
 from importlib.metadata import entry_points
 from typing import NoReturn
 
+from lvnav_sim.errors import one_line
+
 ENTRY_POINT_GROUP = 'lvnav.commands'
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -105,12 +107,6 @@ def input_errors(args: argparse.Namespace) -> tuple[type[BaseException], ...]:
 
     return (BagError, ConfigError, RoadMapError, TrajectoryError, *FILE_ERRORS,
             *getattr(args, 'errors', ()))
-
-
-def one_line(exc: BaseException) -> str:
-    """The message of ``exc`` on one line (an OS error as its own text, which names
-    the file)."""
-    return ' '.join(str(exc).split()) or type(exc).__name__
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -15,6 +15,8 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from lvnav_sim.errors import one_line
+
 #: rclpy's InvalidParameterTypeException text (rclpy/exceptions.py, Jazzy).
 _WRONG_TYPE = re.compile(r"Trying to set parameter '(?P<name>.*)' to '(?P<value>.*)' of type "
                          r"'(?P<got>\w+)', expecting type '(?P<want>\w+)'")
@@ -57,10 +59,10 @@ def run_node(make_node: Callable[[], Any], name: str, args: Sequence[str] | None
         print(f'{name}: {parameter_error(exc)}', file=sys.stderr, flush=True)
         code = 2
     except config_errors as exc:
-        print(f'{name}: configuration error: {_one_line(exc)}', file=sys.stderr, flush=True)
+        print(f'{name}: configuration error: {one_line(exc)}', file=sys.stderr, flush=True)
         code = 2
     except failures as exc:
-        print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
+        print(f'{name}: {one_line(exc)}', file=sys.stderr, flush=True)
         code = 1
     except Exception:
         if not requested_stop():
@@ -77,13 +79,9 @@ def parameter_error(exc: BaseException) -> str:
     'abc' (string)`` for a wrong type, else rclpy's own message."""
     m = _WRONG_TYPE.search(str(exc))
     if m is None:
-        return f'parameter error: {_one_line(exc)}'
+        return f'parameter error: {one_line(exc)}'
     want, got = (m[k].lower().replace('_', ' ') for k in ('want', 'got'))
     return f"parameter {m['name']}: expected {want}, got '{m['value']}' ({got})"
-
-
-def _one_line(exc: BaseException) -> str:
-    return ' '.join(str(exc).split()) or type(exc).__name__
 
 
 def _spin(node: Any, events_executor: bool) -> None:

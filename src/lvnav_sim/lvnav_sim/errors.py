@@ -1,0 +1,14 @@
+"""What every lvnav error message shares: one line (the CLI and the nodes print them so)."""
+
+from __future__ import annotations
+
+__all__ = ['one_line']
+
+
+def one_line(exc: BaseException | str, with_type: bool = False) -> str:
+    """The message of ``exc`` on one line (YAML and rclpy messages span several);
+    ``with_type``: as ``Type: message``. An exception without a message gives its type."""
+    text = ' '.join(str(exc).split())
+    if isinstance(exc, BaseException) and (with_type or not text):
+        return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
+    return text
