@@ -182,12 +182,18 @@ class EkfNode(Node):
         if reason:       # future stamps, limits, ...: counted now, never queued
             self._count_rejection(name, reason, f'{name} at {meas.stamp:.3f} s: {reason}')
             return
-        if self.core.ahead(meas.stamp):   # far ahead of the data clock: the core decides
+        if self._ahead(meas.stamp):     # far ahead of the data clock: the core decides
             self._apply_now(name, meas, now, start)     # now (future, or a jump confirmed)
             return
         self._note_stamp(name, meas.stamp)
         heapq.heappush(self.pending, (meas.stamp, next(self.seq), name, meas, start))
         self._drain(self._merge_horizon(), now)
+
+    def _ahead(self, stamp: float) -> bool:
+        """Far ahead of the data clock: of the filter's newest stamp and of every stamp
+        waiting in the merge (``fusion.reset_jump_s``)."""
+        waiting = max(self.latest_by_kind.values(), default=-math.inf)
+        return self.core.ahead(stamp) and stamp > waiting + self.core.reset_jump_s
 
     def _note_stamp(self, name: str, stamp: float) -> None:
         last = self.latest_by_kind.get(name)
