@@ -171,3 +171,25 @@ def test_a_parameter_of_the_wrong_type_is_one_line_and_exit_2(tmp_path, package,
     lines = log.read_text(errors='replace').strip().splitlines()
     assert code == 2, lines
     assert lines == [f'{node}: parameter {name}: {message}'], lines
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(('node', 'args', 'message'), [
+    ('bag_play', ['b', '-r', 'abc'], "argument -r/--rate: 'abc' is not a number"),
+    ('bag_play', ['b', '-r', '0'], 'argument -r/--rate: 0 is not > 0'),
+    ('bag_play', ['b', '--start-offset', '-3'],
+     'argument --start-offset: -3 s is negative; give a time >= 0 s'),
+    ('bag_record', ['--discovery-period', 'nan'],
+     "argument --discovery-period: 'nan' is not a finite number"),
+])
+def test_a_bad_node_option_is_one_line_and_exit_2(tmp_path, node, args, message):
+    log = tmp_path / 'node.log'
+    proc = launch('lvnav_sim', node, args=args, log_path=log, cwd=tmp_path)
+    try:
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    lines = log.read_text(errors='replace').strip().splitlines()
+    assert code == 2, lines
+    assert lines == [f'{node}: error: {message} (see {node} --help)'], lines

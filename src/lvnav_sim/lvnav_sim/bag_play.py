@@ -43,6 +43,7 @@ from rosgraph_msgs.msg import Clock
 
 from lvnav_sim import bagio
 from lvnav_sim.bag_record import message_class, split_ros_args
+from lvnav_sim.cli import Parser, positive, seconds
 from lvnav_sim.node_runner import run_node
 
 PUBLISHER_DEPTH = 1000
@@ -106,22 +107,23 @@ def wall_offset_s(t_ns: int, window_start_ns: int, rate: float) -> float:
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     """The command line, ROS arguments removed."""
-    p = argparse.ArgumentParser(prog='bag_play', description=__doc__.split('\n\n')[0])
-    p.add_argument('bag', nargs='?', default='', help='bag directory or .mcap file')
-    p.add_argument('-r', '--rate', type=float, default=1.0, help='playback rate (default 1)')
+    p = Parser(prog='bag_play', description=__doc__.split('\n\n')[0])
+    p.add_argument('bag', nargs='?', default='',
+                   help='bag directory, .mcap file or ROS 1 .bag file')
+    p.add_argument('-r', '--rate', type=positive, default=1.0, help='playback rate (default 1)')
     p.add_argument('--topics', nargs='+', default=[], help='play only these topics')
     p.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO',
                    help='publish topic FROM as TO')
-    p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+    p.add_argument('--start-offset', type=seconds, default=0.0, metavar='S',
                    help='start S seconds after the first message')
-    p.add_argument('--playback-duration', type=float, default=0.0, metavar='S',
+    p.add_argument('--playback-duration', type=seconds, default=0.0, metavar='S',
                    help='play S seconds of the bag (0: to the end)')
     p.add_argument('-l', '--loop', action='store_true', help='play again and again')
-    p.add_argument('--clock', nargs='?', type=float, const=DEFAULT_CLOCK_HZ, default=0.0,
+    p.add_argument('--clock', nargs='?', type=positive, const=DEFAULT_CLOCK_HZ, default=0.0,
                    metavar='HZ', help=f'publish /clock at HZ (default {DEFAULT_CLOCK_HZ:g})')
     p.add_argument('--recover', action='store_true',
                    help='play the readable part of a truncated or corrupt bag')
-    p.add_argument('--wait-for-subscribers', nargs='?', type=float, const=30.0, default=0.0,
+    p.add_argument('--wait-for-subscribers', nargs='?', type=seconds, const=30.0, default=0.0,
                    metavar='S', help='before playing, wait up to S s (default 30) until '
                    'every publisher has a subscriber')
     return p.parse_args(list(argv))

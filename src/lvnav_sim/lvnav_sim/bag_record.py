@@ -81,7 +81,9 @@ SUBSCRIPTION_DEPTH = 1000  # keep-last depth: no loss at hundreds of msg/s, burs
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     """The command line, ROS arguments removed."""
-    p = argparse.ArgumentParser(prog='bag_record', description=__doc__.split('\n\n')[0])
+    from lvnav_sim.cli import Parser, positive
+
+    p = Parser(prog='bag_record', description=__doc__.split('\n\n')[0])
     p.add_argument('topics', nargs='*', help='topics to record (default: /lvnav/... and '
                    '/diagnostics)')
     p.add_argument('-o', '--output', default='', help='bag directory to create (default: '
@@ -89,7 +91,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument('-a', '--all', action='store_true', help='record every topic')
     p.add_argument('--include-clock', action='store_true', help='also record /clock')
     p.add_argument('--no-compression', action='store_true', help='no zstd chunk compression')
-    p.add_argument('--discovery-period', type=float, default=0.25, metavar='S',
+    p.add_argument('--discovery-period', type=positive, default=0.25, metavar='S',
                    help='seconds between graph scans for new topics (default 0.25)')
     return p.parse_args(list(argv))
 
