@@ -54,6 +54,7 @@ from lvnav_fusion.errors import InputRejectedError
 from lvnav_fusion.filter_model import gyro_rate_from_volts
 from lvnav_fusion.fusion import Estimate, Measurement
 from lvnav_sim.frames import enu_from_geodetic, heading_from_quaternion, quaternion_from_heading
+from lvnav_sim.ros_adapters import COVARIANCE_PROBLEMS, covariance_problem
 
 __all__ = [
     'ODOMETRY_TOPIC',
@@ -141,12 +142,10 @@ def _finite(kind: str, *values: float) -> None:
 
 
 def _check_cov(kind: str, cov: np.ndarray) -> None:
-    if not np.all(np.isfinite(cov)):
-        raise InputRejectedError('bad_covariance', f'{kind}: covariance has non-finite entries')
-    if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12):
-        raise InputRejectedError('bad_covariance', f'{kind}: covariance is not symmetric')
-    if np.any(np.diag(cov) < 0.0):
-        raise InputRejectedError('bad_covariance', f'{kind}: covariance has a negative variance')
+    problem = covariance_problem(cov)
+    if problem:
+        raise InputRejectedError('bad_covariance',
+                                 f'{kind}: covariance {COVARIANCE_PROBLEMS[problem]}')
 
 
 def _stamp_s(msg: Any) -> float:
