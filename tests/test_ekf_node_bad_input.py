@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from lvnav_sim.frames import wrap_angle
 from lvnav_sim.testing import launch, stop, wait_until
 
 pytestmark = pytest.mark.ros
@@ -93,8 +94,7 @@ class Drive:
                 continue
             tx, ty, th = self.truth_at(rel)
             pos = max(pos, math.hypot(x - tx, y - ty))
-            d = (theta - th + math.pi) % (2 * math.pi) - math.pi
-            head = max(head, abs(math.degrees(d)))
+            head = max(head, abs(math.degrees(wrap_angle(theta - th))))
         return pos, head
 
     def off_clock(self, slack_s: float = 1.0) -> list[float]:

@@ -40,8 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from lvnav_fusion.filter_model import HEADING_SOURCES, FilterModel, wrap_angle
+from lvnav_fusion.filter_model import HEADING_SOURCES, FilterModel
 from lvnav_fusion.innovation import Innovation, chi2_threshold, gate
+from lvnav_sim.frames import wrap_angle
 
 __all__ = ['NavigationEKF', 'residual']
 
@@ -53,7 +54,7 @@ def residual(sensor: str, z: np.ndarray, h: np.ndarray) -> np.ndarray:
     """``z - h(x)``; heading residuals wrapped into [-pi, pi) (the one place)."""
     y = np.asarray(z, dtype=float) - np.asarray(h, dtype=float)
     if sensor in HEADING_SOURCES:
-        y = (y + math.pi) % (2.0 * math.pi) - math.pi
+        y = wrap_angle(y)
     return y
 
 

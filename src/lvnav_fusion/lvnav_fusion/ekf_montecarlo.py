@@ -30,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from lvnav_fusion.filter_model import FilterModel, wrap_angle
+from lvnav_fusion.filter_model import FilterModel
 from lvnav_fusion.fusion import FusionCore, records_from_simulation
+from lvnav_sim.frames import wrap_angle
 
 __all__ = ['RunResult', 'matched_overrides', 'run_once']
 

@@ -106,6 +106,7 @@ from typing import Any
 
 import numpy as np
 
+from lvnav_sim.frames import wrap_angle
 from lvnav_sim.processes import (
     ErrorProcess,
     FirstOrderGaussMarkov,
@@ -127,7 +128,6 @@ __all__ = [
     'gyro_rate_from_volts',
     'linearize',
     'nominal_gyro_scale_factor',
-    'wrap_angle',
 ]
 
 #: The kinematic states, always first and in this order.
@@ -138,11 +138,6 @@ HEADING_SOURCES = {'compass': 'compass_bias', 'gps_heading': 'gps_heading_bias'}
 SENSORS = ('gps', 'odometer', 'speed', 'compass', 'gps_heading', 'map', 'map_cross_track')
 
 _PX, _PY, _V, _A, _TH, _BG = range(6)
-
-
-def wrap_angle(angle: float) -> float:
-    """An angle in [-pi, pi) (rad): the one place angles are wrapped."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def nominal_gyro_scale_factor(cfg: Mapping[str, Any]) -> float:

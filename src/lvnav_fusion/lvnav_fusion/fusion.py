@@ -64,9 +64,10 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion.ekf import NavigationEKF
-from lvnav_fusion.filter_model import FilterModel, wrap_angle
+from lvnav_fusion.filter_model import FilterModel
 from lvnav_fusion.innovation import Innovation
 from lvnav_fusion.input_limits import InputLimits
+from lvnav_sim.frames import wrap_angle
 
 __all__ = ['KINDS', 'Estimate', 'FusionCore', 'Measurement', 'PushResult',
            'records_from_simulation', 'run_offline']

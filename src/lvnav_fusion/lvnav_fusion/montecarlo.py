@@ -67,6 +67,7 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion.sensitivity import substituted
+from lvnav_sim.frames import wrap_angle
 
 __all__ = [
     'EKF_STARTS',
@@ -222,10 +223,6 @@ def build_plan(preset: str, overrides: Mapping[str, Any] | None,
 
 
 # --- one run -------------------------------------------------------------------------------
-def _wrap(a):
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _at(stream_t: np.ndarray, t: np.ndarray, what: str) -> np.ndarray:
     """Indices of the samples stamped exactly at ``t`` (to 1 us)."""
     i = np.clip(np.searchsorted(stream_t, t - 1e-6), 0, len(stream_t) - 1)
@@ -345,7 +342,7 @@ def _errors(plan: Plan, estimates: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """Output errors (E x s, display units) of filter-state estimates (E x m)."""
     d = estimates - truth
     th = plan.names.index('theta')
-    d[:, th] = _wrap(d[:, th])
+    d[:, th] = wrap_angle(d[:, th])
     rows = [plan.steps[k].C_f @ d[e] for e, k in enumerate(plan.eval_steps)]
     return np.array(rows) * plan.scale[None, :]
 
@@ -373,7 +370,7 @@ def linearized_run(plan: Plan, chunk, odometer: str = 'counted') -> np.ndarray:
                     f'simulator did not produce ({", ".join(np.array(_ROWS)[mask])})')
             r = zk - plan.hx[k, mask] - Hm @ x
             if hr[mask].any():
-                r[hr[mask]] = _wrap(r[hr[mask]])
+                r[hr[mask]] = wrap_angle(r[hr[mask]])
             x = x + Kk @ r
             where = substituted(st, mask)       # the pulse phase this count implies
             if where is not None:

@@ -60,6 +60,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from lvnav_sim.frames import wrap_angle
+
 __all__ = [
     'MC_STATES',
     'Axis',
@@ -615,7 +617,7 @@ def monte_carlo_errors(preset: str, overrides: Mapping[str, Any],
             errors['along_track'].append(de * math.sin(theta) + dn * math.cos(theta))
             errors['cross_track'].append(de * math.cos(theta) - dn * math.sin(theta))
             errors['speed'].append(est.get('V') - float(truth.speed[0]))
-            dtheta = (est.get('theta') - theta + math.pi) % (2 * math.pi) - math.pi
+            dtheta = wrap_angle(est.get('theta') - theta)
             errors['heading'].append(math.degrees(dtheta))
             times.append(want)
         out.append({'times_s': times, **errors})

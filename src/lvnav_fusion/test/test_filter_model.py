@@ -10,7 +10,6 @@ from lvnav_fusion.filter_model import (
     cross_track_covariance,
     gyro_rate_from_volts,
     linearize,
-    wrap_angle,
 )
 from lvnav_sim.config import load_config
 
@@ -214,11 +213,6 @@ def test_heading_measurement_adds_the_compass_bias():
 def test_cross_track_covariance_is_tight_across_and_loose_along_the_road():
     R = cross_track_covariance(np.pi / 2, 1.0, 100.0)   # a road due East
     np.testing.assert_allclose(R, [[100.0**2, 0.0], [0.0, 1.0]], atol=1e-9)
-
-
-def test_wrap_angle_maps_into_minus_pi_to_pi():
-    assert wrap_angle(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
-    assert wrap_angle(-np.pi) == pytest.approx(-np.pi)
 
 
 def test_linearize_gives_per_step_matrices_about_a_straight_nominal():

@@ -67,15 +67,11 @@ import numpy as np
 import shapely
 
 from lvnav_mapmatch.errors import MatchInputError
+from lvnav_sim.frames import wrap_angle
 from lvnav_sim.roadmap import RoadMap
 
 __all__ = ['CostMatcher', 'Estimate', 'Match', 'MatcherParams', 'check_non_negative']
 
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 def check_non_negative(params, what: str) -> None:
@@ -328,7 +324,7 @@ class CostMatcher:
         cost = W[0, 0] * ex * ex + 2.0 * W[0, 1] * ex * ey + W[1, 1] * ey * ey
         rev = np.zeros(len(K), dtype=bool)
         if use_heading and heading is not None:
-            e_f = _wrap(S[:, 7] - heading)  # Eq. 4.4, forward along xy0 -> xy1
+            e_f = wrap_angle(S[:, 7] - heading)  # Eq. 4.4, forward along xy0 -> xy1
             e_b = np.where(e_f > 0.0, e_f - math.pi, e_f + math.pi)  # backwards, wrapped
             c_f = psi_theta2 * e_f * e_f
             c_b = psi_theta2 * e_b * e_b + p.psi_d ** 2 * S[:, 8]  # eps_d = 1 if illegal
@@ -373,7 +369,7 @@ class CostMatcher:
         turn_rate = 0.0
         if (heading is not None and self.last_heading is not None and self.last_t is not None
                 and est.t > self.last_t):
-            turn_rate = float(_wrap(np.array(heading - self.last_heading))) / (est.t -
+            turn_rate = float(wrap_angle(np.array(heading - self.last_heading))) / (est.t -
                                                                                self.last_t)
         self.last_t, self.last_xy, self.last_heading = float(est.t), xy, heading
         if len(self.c) == 0:
@@ -453,7 +449,7 @@ class CostMatcher:
                            and (conf >= p.lock_confidence or n <= p.lock_max_candidates))
         heading = float(m.heading[seg_j])
         if c.reverse[j]:
-            heading = float(_wrap(np.array(heading + math.pi)))
+            heading = float(wrap_angle(np.array(heading + math.pi)))
         u = np.array([math.sin(heading), math.cos(heading)])  # along-track unit (E, N)
         normal = np.array([u[1], -u[0]])  # to the right of travel
         along = (c.point[on_way] - c.point[j]) @ u

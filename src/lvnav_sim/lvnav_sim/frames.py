@@ -15,6 +15,8 @@ numpy only; arguments may be scalars or arrays (broadcast).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -39,12 +41,21 @@ WGS84_F = 1.0 / 298.257223563  # flattening
 _E2 = WGS84_F * (2.0 - WGS84_F)  # first eccentricity squared
 _B = WGS84_A * (1.0 - WGS84_F)  # semi-minor axis, m
 _EP2 = _E2 / (1.0 - _E2)  # second eccentricity squared
+_TWO_PI = 2.0 * math.pi
 
 
-def wrap_angle(angle: ArrayLike) -> np.ndarray:
-    """Wrap an angle (rad) to [-pi, pi)."""
-    a = np.asarray(angle, dtype=float)
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+def wrap_angle(angle: ArrayLike) -> np.ndarray | float:
+    """An angle (rad) wrapped into [-pi, pi): ``(a + pi) mod 2 pi - pi``, the one place.
+
+    ``pi`` maps to ``-pi``; ``-pi`` stays. Rounding of ``a + pi`` moves the ends for angles
+    within an ulp or so of them: just below ``pi`` gives ``-pi``, just below ``-pi`` gives
+    ``+pi`` (the one value outside the half-open interval). A float (Python or numpy)
+    gives a float of the same type (no array is made: the filter wraps scalars per step);
+    anything else is taken as an array of floats and gives an array.
+    """
+    if isinstance(angle, float):
+        return (angle + math.pi) % _TWO_PI - math.pi
+    return (np.asarray(angle, dtype=float) + np.pi) % _TWO_PI - np.pi
 
 
 def heading_to_yaw(heading_rad: ArrayLike) -> np.ndarray:

@@ -50,7 +50,7 @@ import shapely
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from lvnav_sim.frames import enu_from_geodetic, geodetic_from_enu
+from lvnav_sim.frames import enu_from_geodetic, geodetic_from_enu, wrap_angle
 from lvnav_sim.resources import ResourceError, resolve_path
 
 __all__ = [
@@ -634,7 +634,7 @@ class Route:
 
 
 def _turn_angle(a: float, b: float) -> float:
-    return abs((b - a + math.pi) % (2.0 * math.pi) - math.pi)
+    return abs(wrap_angle(b - a))
 
 
 def random_route(roadmap: RoadMap, rng: np.random.Generator, min_length_m: float,

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from lvnav_sim.frames import wrap_angle
 from lvnav_sim.processes import (
     ErrorProcess,
     FirstOrderGaussMarkov,
@@ -246,10 +247,6 @@ class HeadingStream(Stream):
     heading: np.ndarray  # measured thesis heading, rad, wrapped to [-pi, pi)
     bias: np.ndarray  # the total bias (everything but white noise), rad
     noise: np.ndarray  # white noise, rad
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 # ------------------------------------------------------------------ gyro
@@ -479,7 +476,7 @@ class CompassModel:
         bias = self.theta_o + phi + self._dist.output(t)
         noise = self.noise.sample(self._r_noise, len(t))
         ok = np.ones(len(t), dtype=bool) if available is None else available
-        return HeadingStream(t, ok, _wrap(truth.heading + bias + noise), bias, noise)
+        return HeadingStream(t, ok, wrap_angle(truth.heading + bias + noise), bias, noise)
 
 
 @dataclass
@@ -508,4 +505,4 @@ class GpsHeadingModel:
         bias = np.full(len(t), self.theta_o)
         ok = (np.ones(len(t), dtype=bool) if self.survives_outages
               else self.blockage.available(t))
-        return HeadingStream(t, ok, _wrap(truth.heading + bias + noise), bias, noise)
+        return HeadingStream(t, ok, wrap_angle(truth.heading + bias + noise), bias, noise)

@@ -45,6 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lvnav_sim.frames import wrap_angle
+
 __all__ = [
     'HeadingProfileTrajectory',
     'RouteTrajectory',
@@ -259,10 +261,6 @@ def turn(speed_m_s: float, heading_rad: float, start_s: float, duration_s: float
 CORNER_CUT_M = 2.0  # a rounded corner leaves the road polyline by at most this (half a lane)
 
 
-def _wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
-
-
 @dataclass(frozen=True)
 class _Pieces:
     s0: np.ndarray  # start arc length of each piece, m
@@ -344,7 +342,7 @@ def _round_corners(xy: np.ndarray, r_max: float) -> _Pieces:
         raise TrajectoryError('route has no length')
     L = np.hypot(d[:, 0], d[:, 1])
     hd = np.arctan2(d[:, 0], d[:, 1])
-    phi = _wrap(np.diff(hd))  # turn at interior vertices, + = clockwise
+    phi = wrap_angle(np.diff(hd))  # turn at interior vertices, + = clockwise
     tan_half = np.tan(np.abs(phi) / 2.0)
     allowed = 0.5 * np.minimum(L[:-1], L[1:])  # tangent length each fillet may use
     with np.errstate(divide='ignore', invalid='ignore'):

@@ -29,6 +29,24 @@ def test_heading_survives_the_quaternion_round_trip():
         assert wrap_angle(heading_from_quaternion(*q) - heading) == pytest.approx(0.0, abs=1e-12)
 
 
+def test_wrap_angle_is_half_open_minus_pi_to_pi():
+    assert wrap_angle(np.pi) == -np.pi
+    assert wrap_angle(-np.pi) == -np.pi
+    assert wrap_angle(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
+    assert wrap_angle(-3 * np.pi / 2) == pytest.approx(np.pi / 2)
+    assert wrap_angle(np.nextafter(np.pi, 0.0)) == -np.pi  # a + pi rounds to 2 pi
+
+
+def test_wrap_angle_of_an_array_matches_each_element_and_a_float_stays_a_float():
+    a = np.array([-7.0, -np.pi, -1.0, 0.0, 1.0, np.pi, 7.0, 100.0])
+    wrapped = wrap_angle(a)
+    assert isinstance(wrapped, np.ndarray)
+    assert [wrap_angle(float(v)) for v in a] == wrapped.tolist()
+    assert type(wrap_angle(1.0)) is float
+    assert type(wrap_angle(np.float64(1.0))) is np.float64
+    assert np.all((wrapped >= -np.pi) & (wrapped < np.pi))
+
+
 def test_enu_agrees_with_pyproj_ecef():
     lat = LAT0 + np.array([0.0, 0.01, -0.02, 0.005])
     lon = LON0 + np.array([0.0, 0.01, 0.03, -0.04])
