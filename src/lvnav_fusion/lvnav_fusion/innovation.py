@@ -14,7 +14,6 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-from scipy.stats import chi2
 
 __all__ = ['Innovation', 'chi2_threshold', 'gate', 'nis']
 
@@ -62,6 +61,8 @@ def chi2_threshold(probability: float, dof: int) -> float:
         raise ValueError(f'degrees of freedom must be >= 1, got {dof}')
     if probability >= 1.0:
         return float('inf')
+    from scipy.stats import chi2  # here: scipy.stats costs ~1 s at every process start
+
     return float(chi2.ppf(probability, dof))
 
 

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from filterpy.common import van_loan_discretization
 
 __all__ = [
     'ErrorProcess',
@@ -44,6 +43,10 @@ __all__ = [
 @lru_cache(maxsize=256)
 def _discretize_cached(F_bytes: bytes, G_bytes: bytes, n: int, q: int,
                        dt: float) -> tuple[np.ndarray, np.ndarray]:
+    # imported here: filterpy's package import pulls in scipy.stats (~1 s), which every
+    # `lvnav` command and node start would pay before doing anything
+    from filterpy.common import van_loan_discretization
+
     F = np.frombuffer(F_bytes).reshape(n, n)
     G = np.frombuffer(G_bytes).reshape(n, q)
     Phi, Qd = van_loan_discretization(F, G, dt)
