@@ -40,13 +40,12 @@ from typing import Any
 
 import numpy as np
 
-from lvnav_fusion.filter_model import HEADING_SOURCES, FilterModel
+from lvnav_fusion.filter_model import HEADING_SOURCES, FilterModel, State
 from lvnav_fusion.innovation import Innovation, chi2_threshold, gate
 from lvnav_sim.frames import wrap_angle
 
 __all__ = ['NavigationEKF', 'residual']
 
-_THETA = 4
 _CONSTANT_H = ('gps', 'map', 'compass', 'gps_heading')
 
 
@@ -221,6 +220,6 @@ class NavigationEKF:
         P = 0.5 * (P + P.T)
         if not math.isfinite(float(x.sum()) + float(P.sum())):   # any NaN/inf in x or P
             return 'numerical'
-        x[_THETA] = wrap_angle(float(x[_THETA]))
+        x[State.THETA] = wrap_angle(float(x[State.THETA]))
         self.x, self._P, self.y, self.S, self.K = x, P, y, S, K
         return ''

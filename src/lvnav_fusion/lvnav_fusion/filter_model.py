@@ -102,6 +102,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import Any
 
 import numpy as np
@@ -120,10 +121,12 @@ from lvnav_sim.sensors import pulse_phase_variance_m2
 __all__ = [
     'HEADING_SOURCES',
     'KINEMATIC_STATES',
+    'POSITION',
     'SENSORS',
     'FilterModel',
     'Linearization',
     'NominalTrajectory',
+    'State',
     'cross_track_covariance',
     'gyro_rate_from_volts',
     'linearize',
@@ -137,7 +140,22 @@ HEADING_SOURCES = {'compass': 'compass_bias', 'gps_heading': 'gps_heading_bias'}
 #: Measurement kinds :meth:`FilterModel.measure` knows.
 SENSORS = ('gps', 'odometer', 'speed', 'compass', 'gps_heading', 'map', 'map_cross_track')
 
-_PX, _PY, _V, _A, _TH, _BG = range(6)
+
+
+class State(IntEnum):
+    """Index of each kinematic state in ``x`` and ``P`` (the order of KINEMATIC_STATES,
+    Eq. 5.2); the sensor states after them are found by name in ``FilterModel.index``."""
+
+    PX = 0          # East position, m
+    PY = 1          # North position, m
+    V = 2           # speed, m/s
+    A = 3           # along-track acceleration, m/s^2
+    THETA = 4       # thesis heading, rad (clockwise from North)
+    GYRO_BIAS = 5   # gyro bias, rad/s
+
+
+#: The position block ``x[POSITION]`` (px, py).
+POSITION = slice(int(State.PX), int(State.PY) + 1)
 
 
 def nominal_gyro_scale_factor(cfg: Mapping[str, Any]) -> float:
@@ -214,33 +232,33 @@ def _kinematic_discrete(dt: float, tau_a: float, sqrt_qa: float,
     em1 = math.expm1(-dt / tau)
     P0 = np.eye(6)
     P1 = np.zeros((6, 6))
-    P0[0, _V] = dt
-    P0[0, _A] = tau * (dt + tau * em1)
-    P0[_V, _A] = -tau * em1
-    P0[_A, _A] = 1.0 + em1
-    P0[_TH, _BG] = -dt
-    P1[1, _TH] = dt
-    P1[1, _BG] = -0.5 * dt * dt
+    P0[0, State.V] = dt
+    P0[0, State.A] = tau * (dt + tau * em1)
+    P0[State.V, State.A] = -tau * em1
+    P0[State.A, State.A] = 1.0 + em1
+    P0[State.THETA, State.GYRO_BIAS] = -dt
+    P1[1, State.THETA] = dt
+    P1[1, State.GYRO_BIAS] = -0.5 * dt * dt
     b0 = np.zeros(6)
     b1 = np.zeros(6)
-    b0[_TH] = dt
+    b0[State.THETA] = dt
     b1[1] = 0.5 * dt * dt
     qb = sqrt_qb * sqrt_qb
     Q0 = np.zeros((6, 6))
     Q1 = np.zeros((6, 6))
     Q2 = np.zeros((6, 6))
-    Q0[_TH, _TH] = qb * dt**3 / 3.0
-    Q0[_TH, _BG] = Q0[_BG, _TH] = -qb * dt**2 / 2.0
-    Q0[_BG, _BG] = qb * dt
-    Q1[1, _TH] = Q1[_TH, 1] = qb * dt**4 / 8.0
-    Q1[1, _BG] = Q1[_BG, 1] = -qb * dt**3 / 6.0
+    Q0[State.THETA, State.THETA] = qb * dt**3 / 3.0
+    Q0[State.THETA, State.GYRO_BIAS] = Q0[State.GYRO_BIAS, State.THETA] = -qb * dt**2 / 2.0
+    Q0[State.GYRO_BIAS, State.GYRO_BIAS] = qb * dt
+    Q1[1, State.THETA] = Q1[State.THETA, 1] = qb * dt**4 / 8.0
+    Q1[1, State.GYRO_BIAS] = Q1[State.GYRO_BIAS, 1] = -qb * dt**3 / 6.0
     Q2[1, 1] = qb * dt**5 / 20.0
     u, w = _quadrature(dt)
     e = np.expm1(-u / tau)
     phi = np.array([tau * (u + tau * e), -tau * e, 1.0 + e])     # impulse on a -> (s, V, a)
     qa = sqrt_qa * sqrt_qa
     block = qa * (phi * w) @ phi.T
-    ia = [0, _V, _A]
+    ia = [0, State.V, State.A]
     Q0[np.ix_(ia, ia)] = block
     return _KinematicDiscrete(P0, P1, Q0, Q1, Q2, b0, b1)
 
@@ -426,17 +444,17 @@ class FilterModel:
         distance; error blocks their mean ``Phi x``.
         """
         out = np.array(x, dtype=float)
-        V, a, th = float(x[_V]), float(x[_A]), float(x[_TH])
+        V, a, th = float(x[State.V]), float(x[State.A]), float(x[State.THETA])
         tau = self.tau_a
         em1 = math.expm1(-dt / tau)                  # e - 1, accurate for small dt
-        out[_A] = a * (1.0 + em1)
-        out[_V] = V - a * tau * em1
+        out[State.A] = a * (1.0 + em1)
+        out[State.V] = V - a * tau * em1
         dist = V * dt + a * tau * (dt + tau * em1)
-        half = 0.5 * (omega_meas - float(x[_BG])) * dt
+        half = 0.5 * (omega_meas - float(x[State.GYRO_BIAS])) * dt
         chord = dist * (math.sin(half) / half if abs(half) > 1e-9 else 1.0 - half * half / 6.0)
-        out[_PX] = x[_PX] + chord * math.sin(th + half)
-        out[_PY] = x[_PY] + chord * math.cos(th + half)
-        out[_TH] = wrap_angle(th + 2.0 * half)
+        out[State.PX] = x[State.PX] + chord * math.sin(th + half)
+        out[State.PY] = x[State.PY] + chord * math.cos(th + half)
+        out[State.THETA] = wrap_angle(th + 2.0 * half)
         for op, i, par in self._mean_ops:             # error blocks: their mean Phi x
             if op == 1:                                  # first-order Gauss-Markov
                 out[i] = x[i] * math.exp(-dt / par)
@@ -490,9 +508,9 @@ class FilterModel:
         heading held; ``Q`` includes the gyro input noise ``B sigma^2(dt) B^T``.
         """
         P0, P1, Q0, Q1, Q2, b0, b1 = self._error_discrete(dt)
-        a, tau = float(x[_A]), self.tau_a
-        V = float(x[_V]) + a * tau * (1.0 + tau * math.expm1(-dt / tau) / dt)
-        th_mid = float(x[_TH]) + 0.5 * (omega_meas - float(x[_BG])) * dt
+        a, tau = float(x[State.A]), self.tau_a
+        V = float(x[State.V]) + a * tau * (1.0 + tau * math.expm1(-dt / tau) / dt)
+        th_mid = float(x[State.THETA]) + 0.5 * (omega_meas - float(x[State.GYRO_BIAS])) * dt
         s, c = math.sin(th_mid), math.cos(th_mid)
         T = np.array([[s, c], [c, -s]])   # global = blockdiag(T, I) local; T^-1 = T
         Phi = P0 + V * P1
@@ -514,7 +532,7 @@ class FilterModel:
         idx = self.index
         if sensor == 'gps':
             H = np.zeros((2, n))
-            H[0, _PX] = H[1, _PY] = 1.0
+            H[0, State.PX] = H[1, State.PY] = 1.0
             if self.gps_mode is not None:
                 H[0, idx['gps_lambda_x']] = H[1, idx['gps_lambda_y']] = 1.0
                 if self.gps_mode == 'dgps':            # Eq. 5.31-5.32
@@ -528,12 +546,13 @@ class FilterModel:
             # biases S_b). At the nominal state both equal the nominal V T / S_o that the
             # linearization (Eq. 5.34) uses.
             if pulses is None:
-                N = (float(x[_V]) * T - 0.5 * float(x[_A]) * T * T) / self.odometer_scale_m
+                N = ((float(x[State.V]) * T - 0.5 * float(x[State.A]) * T * T)
+                     / self.odometer_scale_m)
             else:
                 N = float(pulses)
             H = np.zeros((1, n))
-            H[0, _V] = T - self.odometer_speed_rate_s * N
-            H[0, _A] = -0.5 * T * T
+            H[0, State.V] = T - self.odometer_speed_rate_s * N
+            H[0, State.A] = -0.5 * T * T
             if 'odo_sf_bias' in idx:
                 H[0, idx['odo_sf_bias']] = -N
             if self.odometer_phase:                    # + d_k-1 (- d_k is the noise)
@@ -541,29 +560,29 @@ class FilterModel:
             return H @ x, H
         if sensor == 'speed':                          # Eq. 5.28 / T with N = V T / S_o
             H = np.zeros((1, n))
-            V = float(x[_V])
+            V = float(x[State.V])
             So, K = self.odometer_scale_m, self.odometer_speed_rate_s
             Sb = float(x[idx['odo_sf_bias']]) if 'odo_sf_bias' in idx else 0.0
             h = V - (Sb + K * V) * V / So
-            H[0, _V] = 1.0 - (Sb + 2.0 * K * V) / So
+            H[0, State.V] = 1.0 - (Sb + 2.0 * K * V) / So
             if 'odo_sf_bias' in idx:
                 H[0, idx['odo_sf_bias']] = -V / So
             return np.array([h]), H
         if sensor in HEADING_SOURCES:                  # Eq. 5.29
             H = np.zeros((1, n))
-            H[0, _TH] = 1.0
+            H[0, State.THETA] = 1.0
             bias = HEADING_SOURCES[sensor]
             if bias in idx:
                 H[0, idx[bias]] = 1.0
             return H @ x, H
         if sensor == 'map':                            # Eq. 5.30, 2-D
             H = np.zeros((2, n))
-            H[0, _PX] = H[1, _PY] = 1.0
+            H[0, State.PX] = H[1, State.PY] = 1.0
             return H @ x, H
         if sensor == 'map_cross_track':                # Eq. 5.30 as printed (1-D)
-            road = float(x[_TH]) if road_heading_rad is None else road_heading_rad
+            road = float(x[State.THETA]) if road_heading_rad is None else road_heading_rad
             H = np.zeros((1, n))
-            H[0, _PX], H[0, _PY] = np.cos(road), -np.sin(road)
+            H[0, State.PX], H[0, State.PY] = np.cos(road), -np.sin(road)
             return H @ x, H
         raise ValueError(f'unknown measurement kind {sensor!r}; known: {", ".join(SENSORS)}')
 
@@ -662,11 +681,11 @@ def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearizati
         raise ValueError('nominal times must be strictly increasing')
     n = model.n
     xbar = np.zeros((K, n))
-    xbar[:, _V] = nominal.speed
-    xbar[:, _TH] = nominal.heading
+    xbar[:, State.V] = nominal.speed
+    xbar[:, State.THETA] = nominal.heading
     for k in range(1, K):           # nominal position: integrate the nominal motion
         step = model.propagate(xbar[k - 1], float(nominal.yaw_rate[k - 1]), float(dts[k - 1]))
-        xbar[k, _PX], xbar[k, _PY] = step[_PX], step[_PY]
+        xbar[k, State.PX], xbar[k, State.PY] = step[State.PX], step[State.PY]
     Phi = np.zeros((K - 1, n, n))
     Q = np.zeros((K - 1, n, n))
     B = np.zeros((K - 1, n, 1))

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion.errors import FusionError, InputRejectedError
+from lvnav_fusion.filter_model import State
 from lvnav_fusion.fusion import Estimate, FusionCore
 from lvnav_fusion.ros_adapters import (
     DIAGNOSTICS_TOPIC,
@@ -290,6 +291,7 @@ def _report(core: FusionCore, estimates: Sequence[Estimate], fixes, withheld,
         report['dead_reckoning_drift_max_m'] = float(d.max()) if d.size else None
         if estimates and withheld:
             report['dead_reckoning_seconds'] = float(withheld[-1][0] - withheld[0][0])
+            P = estimates[-1].P
             report['final_sigma_position_m'] = float(math.sqrt(
-                estimates[-1].P[0, 0] + estimates[-1].P[1, 1]))
+                P[State.PX, State.PX] + P[State.PY, State.PY]))
     return report

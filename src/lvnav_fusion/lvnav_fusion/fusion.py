@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion.ekf import NavigationEKF
-from lvnav_fusion.filter_model import FilterModel
+from lvnav_fusion.filter_model import POSITION, FilterModel, State
 from lvnav_fusion.innovation import Innovation
 from lvnav_fusion.input_limits import InputLimits
 from lvnav_sim.frames import wrap_angle
@@ -524,10 +524,10 @@ class FusionCore:
         P = model.initial_covariance()
         z = meas.value
         R = meas.cov if meas.cov is not None else model.default_R('gps')
-        x[0], x[1] = z
-        x[2] = self._aux.speed or 0.0
-        x[4] = wrap_angle(heading)
-        P[4, 4] = heading_var
+        x[POSITION] = z
+        x[State.V] = self._aux.speed or 0.0
+        x[State.THETA] = wrap_angle(heading)
+        P[State.THETA, State.THETA] = heading_var
         if meas.kind == 'gps' and model.gps_mode is not None:
             _, H = model.measure('gps', np.zeros(n))
             Hb = H.copy()

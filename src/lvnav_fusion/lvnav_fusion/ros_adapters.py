@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion.errors import InputRejectedError
-from lvnav_fusion.filter_model import gyro_rate_from_volts
+from lvnav_fusion.filter_model import State, gyro_rate_from_volts
 from lvnav_fusion.fusion import Estimate, Measurement
 from lvnav_sim.frames import enu_from_geodetic, heading_from_quaternion, quaternion_from_heading
 from lvnav_sim.ros_adapters import COVARIANCE_PROBLEMS, covariance_problem
@@ -394,7 +394,8 @@ def diagnostics_message(summary: Mapping[str, Any], t_ns: int, initialized: bool
     if est is not None:
         ok = bool(np.all(np.isfinite(est.x)) and np.all(np.isfinite(est.P)))
         health['state_finite'] = ok
-        health['sigma_position_m'] = float(math.sqrt(max(est.P[0, 0] + est.P[1, 1], 0.0)))
+        var_m2 = est.P[State.PX, State.PX] + est.P[State.PY, State.PY]
+        health['sigma_position_m'] = float(math.sqrt(max(var_m2, 0.0)))
         level = 0 if ok else 2
     health.update(extra or {})
     statuses.append(_status('ekf_node: filter', level,

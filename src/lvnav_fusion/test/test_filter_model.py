@@ -5,8 +5,11 @@ import pytest
 from filterpy.common import van_loan_discretization
 
 from lvnav_fusion.filter_model import (
+    KINEMATIC_STATES,
+    POSITION,
     FilterModel,
     NominalTrajectory,
+    State,
     cross_track_covariance,
     gyro_rate_from_volts,
     linearize,
@@ -213,6 +216,12 @@ def test_heading_measurement_adds_the_compass_bias():
 def test_cross_track_covariance_is_tight_across_and_loose_along_the_road():
     R = cross_track_covariance(np.pi / 2, 1.0, 100.0)   # a road due East
     np.testing.assert_allclose(R, [[100.0**2, 0.0], [0.0, 1.0]], atol=1e-9)
+
+
+def test_state_indices_name_the_kinematic_states_in_order():
+    assert [s.name.lower() for s in State] == [n.lower() for n in KINEMATIC_STATES]
+    assert _model().names[:len(State)] == KINEMATIC_STATES
+    assert list(range(8))[POSITION] == [State.PX, State.PY]
 
 
 def test_linearize_gives_per_step_matrices_about_a_straight_nominal():
