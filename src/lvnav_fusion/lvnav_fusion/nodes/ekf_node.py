@@ -25,14 +25,14 @@ one bad stamp. Every limit and reason: docs/input_limits.md. The checks that nee
 other record (``FusionCore.screen``: future stamps, values, physical limits) run on
 arrival, so such a message is counted at once and never waits in the merge.
 
-Input ordering: each topic arrives in stamp order, but the executor takes one message
-per ready topic in turn, so under load a 10 Hz gyro backlog falls seconds behind a 2 Hz
-fix stream. The node therefore merges its inputs in stamp order before the filter: a
-decoded input waits in a heap until no input kind can still deliver an earlier stamp
-(topics are FIFO, so kind ``k`` cannot before its next expected stamp, its last stamp
-plus 98 % of its measured period; a kind heard once has no period yet and holds nothing
-back). Without a backlog nothing waits (the next fix is a period away); with one, the
-inputs are applied in stamp order. A kind silent for more
+Input ordering (:class:`lvnav_fusion.input_merge.InputMerge`): each topic arrives in
+stamp order, but the executor takes one message per ready topic in turn, so under load a
+10 Hz gyro backlog falls seconds behind a 2 Hz fix stream. The node therefore merges its
+inputs in stamp order before the filter: a decoded input waits until no input kind can
+still deliver an earlier stamp (topics are FIFO, so kind ``k`` cannot before its next
+expected stamp, its last stamp plus 98 % of its measured period; a kind heard once has
+no period yet and holds nothing back). Without a backlog nothing waits (the next fix is
+a period away); with one, the inputs are applied in stamp order. A kind silent for more
 than ``input_merge_max_wait_s`` (sim) seconds (a GPS outage) stops holding the others
 back, and the inputs are flushed after ``input_flush_idle_s`` wall seconds without input.
 What is still late goes to the filter's own reorder window (``filter.reorder_window_s``).
@@ -46,8 +46,6 @@ Parameters: every configuration key by its dotted name, ``preset``, ``config_fil
 
 from __future__ import annotations
 
-import heapq
-import itertools
 import math
 import sys
 import time
@@ -60,6 +58,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from lvnav_fusion.errors import InputRejectedError
 from lvnav_fusion.fusion import FusionCore
+from lvnav_fusion.input_merge import InputMerge
 from lvnav_fusion.ros_adapters import (
     DIAGNOSTICS_TOPIC,
     ODOMETRY_TOPIC,
@@ -78,7 +77,6 @@ from lvnav_sim.node_runner import run_node
 
 __all__ = ['EkfNode', 'main']
 
-NEXT_STAMP_FRACTION = 0.98  # of a kind's period: when its next stamp can come at the earliest
 _KIND_OF = {'gyro_volts': 'gyro', 'gyro_imu': 'gyro'}
 _NODE_ONLY = ('input_reliability', 'input_merge_max_wait_s', 'input_flush_idle_s')
 # node parameters (s): default and allowed range, checked at start (ConfigError: exit 2)
@@ -116,8 +114,8 @@ class EkfNode(Node):
         overrides = {name: p.value for name, p in
                      getattr(self, '_parameter_overrides', {}).items()}
         reliability = str(overrides.pop('input_reliability', 'reliable'))
-        self.merge_max_wait_s = node_parameter(overrides, 'input_merge_max_wait_s')
-        self.flush_idle_s = node_parameter(overrides, 'input_flush_idle_s')
+        self.merge = InputMerge(node_parameter(overrides, 'input_merge_max_wait_s'),
+                                node_parameter(overrides, 'input_flush_idle_s'))
         if reliability not in ('reliable', 'best_effort'):
             raise ConfigError(f'input_reliability: {reliability!r} is not reliable or '
                               'best_effort')
@@ -127,12 +125,7 @@ class EkfNode(Node):
         self.datum: tuple[float, float, float] | None = None
         self.rejections: dict[tuple[str, str], int] = {}
         self.latency_s: deque[float] = deque(maxlen=1000)
-        self.pending: list[tuple[float, int, str, Any, float]] = []  # stamp-ordered heap
-        self.latest_by_kind: dict[str, float] = {}
-        self.period_by_kind: dict[str, float] = {}
-        self.seq = itertools.count()
         self.resets_seen = 0
-        self.last_input_wall = time.monotonic()
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
                                       else ReliabilityPolicy.BEST_EFFORT),
@@ -164,7 +157,7 @@ class EkfNode(Node):
 
     def _handle(self, kind: str, msgtype: str, data: bytes) -> None:
         start = time.perf_counter()
-        self.last_input_wall = time.monotonic()
+        self.merge.heard(time.monotonic())
         name = _KIND_OF.get(kind, kind)
         try:
             msg = deserialize(data, msgtype)
@@ -185,50 +178,25 @@ class EkfNode(Node):
         if self._ahead(meas.stamp):     # far ahead of the data clock: the core decides
             self._apply_now(name, meas, now, start)     # now (future, or a jump confirmed)
             return
-        self._note_stamp(name, meas.stamp)
-        heapq.heappush(self.pending, (meas.stamp, next(self.seq), name, meas, start))
-        self._drain(self._merge_horizon(), now)
+        self.merge.add(name, meas.stamp, (name, meas, start))
+        self._drain(self.merge.horizon(), now)
 
     def _ahead(self, stamp: float) -> bool:
         """Far ahead of the data clock: of the filter's newest stamp and of every stamp
         waiting in the merge (``fusion.reset_jump_s``)."""
-        waiting = max(self.latest_by_kind.values(), default=-math.inf)
-        return self.core.ahead(stamp) and stamp > waiting + self.core.reset_jump_s
-
-    def _note_stamp(self, name: str, stamp: float) -> None:
-        last = self.latest_by_kind.get(name)
-        if last is not None and last < stamp <= last + self.merge_max_wait_s:
-            step = stamp - last           # (a longer step is silence, or a bad stamp)
-            old = self.period_by_kind.get(name)
-            self.period_by_kind[name] = step if old is None else 0.9 * old + 0.1 * step
-        self.latest_by_kind[name] = stamp if last is None else max(last, stamp)
-
-    def _merge_horizon(self) -> float:
-        """No input heard from recently can still deliver a stamp at or before this.
-
-        A kind heard once has no period yet and holds nothing back (were it to, the first
-        fix would hold every gyro sample for a GPS period after start-up); a late record
-        of it goes to the filter's reorder window.
-        """
-        if not self.latest_by_kind:
-            return np.inf
-        newest = max(self.latest_by_kind.values())
-        horizons = [last + NEXT_STAMP_FRACTION * self.period_by_kind[kind]
-                    for kind, last in self.latest_by_kind.items()
-                    if kind in self.period_by_kind and last >= newest - self.merge_max_wait_s]
-        return min(horizons, default=np.inf)
+        return (self.core.ahead(stamp)
+                and self.merge.beyond_waiting(stamp, self.core.reset_jump_s))
 
     def _flush_if_idle(self) -> None:
-        if self.pending and time.monotonic() - self.last_input_wall > self.flush_idle_s:
-            self._drain(np.inf, self._now_s())
+        if self.merge.idle(time.monotonic()):
+            self._drain(math.inf, self._now_s())
 
     def _drain(self, horizon: float, now: float) -> None:
         """Apply the waiting inputs with stamps <= ``horizon`` in stamp order, then publish
         (``now``: the node clock, s, for the future-stamp check)."""
         last_start = None
         update = False
-        while self.pending and self.pending[0][0] <= horizon:
-            _, _, name, meas, start = heapq.heappop(self.pending)
+        for name, meas, start in self.merge.release(horizon):
             self._apply(name, meas, now)
             last_start = start if last_start is None else max(last_start, start)
             update = update or meas.kind != 'gyro'
@@ -250,8 +218,7 @@ class EkfNode(Node):
                                 f'{result.reason}')
         if self.core.resets != self.resets_seen:     # the source restarted: merge afresh
             self.resets_seen = self.core.resets
-            self.latest_by_kind.clear()
-            self.period_by_kind.clear()
+            self.merge.restart()
 
     def _publish_estimate(self, arrival: float, update: bool) -> None:
         """Publish the estimate; latency is counted from the last input's arrival."""
