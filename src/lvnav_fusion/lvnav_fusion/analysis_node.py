@@ -83,9 +83,9 @@ def __getattr__(name: str):
 
 def parse_sets(items: list[str]) -> dict:
     """The ``set`` parameter (``KEY=VALUE`` strings, '' ignored) as overrides."""
-    from lvnav_fusion.budget_cli import _parse_set
+    from lvnav_sim.config import parse_set_arguments
 
-    return _parse_set([i for i in items if i])
+    return parse_set_arguments([i for i in items if i])
 
 
 def _run(node) -> int:

@@ -27,6 +27,7 @@ from lvnav_fusion.budget import (
     to_markdown,
     write_plot,
 )
+from lvnav_sim.config import parse_set_arguments
 
 __all__ = ['main', 'register']
 
@@ -38,19 +39,6 @@ def _parse_pairs(items: list[str] | None, what: str) -> dict[str, str]:
         if not sep or not key.strip():
             raise BudgetError(f'{what} expects KEY=VALUE, got {item!r}')
         out[key.strip()] = value.strip()
-    return out
-
-
-def _parse_set(items: list[str] | None) -> dict[str, object]:
-    """``--set`` values: YAML scalars (numbers, booleans, lists, quoted unit strings)."""
-    import yaml
-
-    out: dict[str, object] = {}
-    for key, text in _parse_pairs(items, '--set').items():
-        try:
-            out[key] = yaml.safe_load(text) if text else ''
-        except yaml.YAMLError:
-            out[key] = text
     return out
 
 
@@ -81,7 +69,7 @@ def main(args: argparse.Namespace) -> int:
     missing or damaged bag raises ``bagio.BagError``, which ``lvnav`` prints on one
     line with exit code 2)."""
     try:
-        overrides = _parse_set(args.set)
+        overrides = parse_set_arguments(args.set)
         scale = _parse_scale(args.scale)
         if getattr(args, 'recover', False) and not getattr(args, 'bag', None):
             raise BudgetError('--recover applies to --bag only')

@@ -19,7 +19,7 @@ import argparse
 import json
 import sys
 
-from lvnav_fusion.budget_cli import _parse_set, write_json_and_table
+from lvnav_fusion.budget_cli import write_json_and_table
 from lvnav_fusion.montecarlo import (
     EKF_STARTS,
     FALSE_ALARM,
@@ -29,6 +29,7 @@ from lvnav_fusion.montecarlo import (
     compare,
     to_markdown,
 )
+from lvnav_sim.config import parse_set_arguments
 
 __all__ = ['main', 'register']
 
@@ -38,7 +39,7 @@ def main(args: argparse.Namespace) -> int:
     from lvnav_fusion.budget import BudgetError
 
     try:
-        overrides = _parse_set(args.set)
+        overrides = parse_set_arguments(args.set)
         result = compare(args.preset, args.runs, at=args.at, overrides=overrides,
                          first_seed=args.first_seed, filters=args.filter or FILTERS,
                          processes=args.jobs, false_alarm=args.false_alarm,

@@ -133,6 +133,17 @@ def test_cli_writes_files(tmp_path, capsys):
     assert '## Error budget' in capsys.readouterr().out
 
 
+@pytest.mark.parametrize('command', [['budget', '--json', '-'],
+                                     ['simulate', '--duration', '1', '--quiet']])
+def test_an_empty_set_value_means_the_same_to_budget_as_to_simulate(command, capsys, tmp_path):
+    from lvnav_sim.cli import main
+
+    bag = ['--bag', str(tmp_path / 'b')] if command[0] == 'simulate' else []
+    assert main([*command, *bag, '--preset', 'sa-on', '--set', 'gps.mode=']) == 2
+    assert capsys.readouterr().err.strip().endswith('gps.mode: None is not one of sa_on, '
+                                                    'sa_off, dgps')
+
+
 def test_cli_reports_a_bad_request_with_exit_code_2(capsys):
     assert budget_cli.main(_args(scale=['R=two'])) == 2
     assert 'the factor is not a number' in capsys.readouterr().err

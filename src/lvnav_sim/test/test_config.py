@@ -71,6 +71,17 @@ def test_set_arguments_parse_yaml_values():
         'gps.mode': 'dgps', 'gps.outages': [[1, 2]]}
 
 
+def test_set_arguments_an_empty_value_is_yaml_null_and_quotes_give_an_empty_string():
+    assert parse_set_arguments(['gps.mode=', "fusion.datum=''", ' run.seed = 3 ']) == {
+        'gps.mode': None, 'fusion.datum': '', 'run.seed': 3}
+
+
+@pytest.mark.parametrize('item', ['gps.mode', '=dgps', ' =dgps'])
+def test_set_arguments_need_a_key_and_an_equals_sign(item):
+    with pytest.raises(ConfigError, match=r'--set expects KEY=VALUE, got '):
+        parse_set_arguments([item])
+
+
 def test_every_bundled_preset_validates():
     for name in list_presets():
         assert load_config(name).preset == name

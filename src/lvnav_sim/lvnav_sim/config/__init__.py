@@ -288,14 +288,23 @@ def load_config(preset: str | None = None, overrides: Mapping[str, Any] | None =
 
 
 def parse_set_arguments(items: list[str] | None) -> dict[str, Any]:
-    """``['gps.mode=dgps', 'gyro.noise_rms_rad_s=1e-4']`` -> overrides (values YAML-parsed)."""
+    """``['gps.mode=dgps', 'gyro.noise_rms_rad_s=1e-4']`` -> overrides, the one ``--set``
+    parser of every command.
+
+    Key and value are stripped; the value is read as a YAML scalar (numbers, booleans,
+    lists, quoted unit strings), text YAML cannot read is kept as written. An empty value
+    (``KEY=``) is YAML's empty value, ``None``, as ``key:`` in a configuration file; an
+    empty string is ``KEY=''``. The last of repeated keys wins. ConfigError for an item
+    without ``=`` or with an empty key.
+    """
     out: dict[str, Any] = {}
     for item in items or []:
         key, sep, raw = item.partition('=')
+        key, raw = key.strip(), raw.strip()
         if not sep or not key:
             raise ConfigError(f'--set expects KEY=VALUE, got {item!r}')
         try:
-            out[key.strip()] = yaml.safe_load(raw)
+            out[key] = yaml.safe_load(raw)
         except yaml.YAMLError:
-            out[key.strip()] = raw
+            out[key] = raw
     return out
