@@ -73,6 +73,7 @@ from lvnav_fusion.ros_adapters import (
     warm_up,
 )
 from lvnav_sim.config import ConfigError
+from lvnav_sim.node_params import config_from_parameters, parameter_values
 from lvnav_sim.node_runner import run_node
 
 __all__ = ['EkfNode', 'main']
@@ -109,10 +110,7 @@ class EkfNode(Node):
     def __init__(self) -> None:
         super().__init__('ekf_node', allow_undeclared_parameters=True,
                          automatically_declare_parameters_from_overrides=True)
-        from lvnav_sim.nodes.sim_node import config_from_parameters
-
-        overrides = {name: p.value for name, p in
-                     getattr(self, '_parameter_overrides', {}).items()}
+        overrides = parameter_values(self)
         reliability = str(overrides.pop('input_reliability', 'reliable'))
         self.merge = InputMerge(node_parameter(overrides, 'input_merge_max_wait_s'),
                                 node_parameter(overrides, 'input_flush_idle_s'))

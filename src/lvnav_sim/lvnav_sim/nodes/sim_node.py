@@ -41,17 +41,15 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from lvnav_sim.config import ConfigError, load_config, schema
+from lvnav_sim.config import ConfigError
+from lvnav_sim.node_params import config_from_parameters, parameter_values
 from lvnav_sim.node_runner import run_node
 from lvnav_sim.ros_adapters import TOPICS, encode_chunk, encode_clock, merge_time_order
 from lvnav_sim.simulation import Simulator
 from lvnav_sim.trajectories import TrajectoryError
 
-NODE_PARAMETERS = ('preset', 'config_file', 'seed', 'wait_for_subscribers',
-                   'wait_timeout_s')
-ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 CHUNK_S = 30.0
-__all__ = ['SimNode', 'config_from_parameters', 'main']
+__all__ = ['SimNode', 'main']
 TICK_S = 0.01
 MAX_PER_TICK = 5000
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -68,40 +66,6 @@ def _msg_class(msgtype: str):
     return getattr(module, name)
 
 
-def _param_to_config_value(key: str, value):
-    """A ROS parameter value -> what the configuration accepts for ``key``."""
-    spec = schema().get(key)
-    if spec is not None and spec['type'] == 'windows' and isinstance(value, list | tuple):
-        flat = list(value)
-        if len(flat) % 2:
-            raise ConfigError(f'{key}: a flat window list needs pairs [start, end, ...], '
-                              f'got {len(flat)} numbers')
-        return [flat[i:i + 2] for i in range(0, len(flat), 2)]
-    return value
-
-
-def config_from_parameters(overrides: dict) -> tuple:
-    """``(cfg, given)`` from the node's parameter overrides; raises ConfigError."""
-    table = schema()
-    unknown = sorted(k for k in overrides if k not in table
-                     and k not in NODE_PARAMETERS and k not in ROS_PARAMETERS)
-    if unknown:
-        close = [t for t in table if t.split('.')[-1] == unknown[0].split('.')[-1]]
-        hint = f' (did you mean {", ".join(close)}?)' if close else ''
-        raise ConfigError(f'unknown configuration key {unknown[0]!r}{hint}')
-    preset = overrides.get('preset') or None
-    file = overrides.get('config_file') or None
-    if preset is not None and not isinstance(preset, str):
-        raise ConfigError(f'preset: expected a preset name, got {preset!r}')
-    given = {k: _param_to_config_value(k, v) for k, v in overrides.items() if k in table}
-    seed = overrides.get('seed', -1)
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise ConfigError(f'seed: expected an integer, got {seed!r}')
-    if seed >= 0:
-        given['run.seed'] = seed
-    return load_config(preset=preset, overrides=given, file=file), given
-
-
 def _ros_value(value):
     if isinstance(value, tuple):  # windows
         return yaml.safe_dump([list(w) for w in value], default_flow_style=True).strip()
@@ -114,8 +78,7 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__('sim_node', allow_undeclared_parameters=True,
                          automatically_declare_parameters_from_overrides=True)
-        overrides = {name: p.value for name, p in getattr(self, '_parameter_overrides',
-                                                          {}).items()}
+        overrides = parameter_values(self)
         self.cfg, given = config_from_parameters(overrides)
         for key, value in self.cfg.items():  # show the resolved configuration
             if key not in overrides:
