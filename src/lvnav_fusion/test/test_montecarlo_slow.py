@@ -24,9 +24,12 @@ The phase-model filter (``filter.odometer_quantization_model: phase``) is checke
 against its budget with lvnav's exact quantization and the counted pulses (the EKF's
 phase model needs whole pulses): every cell but speed at the end of the outage.
 
-Run time: roughly 5 min wall per preset for both filters with 2 processes on the shared,
-loaded 2-core machine (the EKF, about 1.7 s a run, dominates); the linearized-only
-diagnostics take seconds to a minute each.
+Run time: the EKF (about 1.7 s a run against 0.07 s for the simulator and the linearized
+filter) is 95 % of it, so `make test` runs the EKF on one preset of each check (sa-off
+for the thesis models, dgps for the phase model) and the linearized filter, the budget's
+own filter, on every preset: about 4 min wall with 2 processes on this 2-core machine
+(all presets with both filters took 13.7 min under load). The EKF on the others:
+`lvnav montecarlo --preset P --runs 100` (72 of 72 cells pass, docs/validation.md).
 """
 
 import pytest
@@ -41,9 +44,14 @@ STATES = ('cross_track', 'along_track', 'heading', 'gyro_bias', 'odometer_scale_
 ALL = (*STATES, 'speed')
 
 
+def _filters(preset, ekf_preset):
+    return mc.FILTERS if preset == ekf_preset else ('linearized',)
+
+
 @pytest.fixture(scope='module', params=['sa-on', 'sa-off', 'dgps'])
 def result(request):
-    return mc.compare(request.param, RUNS, at=TIMES, processes=2)
+    return mc.compare(request.param, RUNS, at=TIMES, processes=2,
+                      filters=_filters(request.param, 'sa-off'))
 
 
 def _cells(res, filt, states):
@@ -54,15 +62,15 @@ def _failures(cells):
     return [(c['state'], c['time_s'], round(c['ratio'], 3)) for c in cells if not c['pass']]
 
 
-@pytest.mark.parametrize('filt', mc.FILTERS)
-def test_every_cell_matches_the_budget(result, filt):
-    cells = _cells(result, filt, ALL)
-    assert len(cells) == 12 and all(c['n'] == RUNS for c in cells)
-    assert not _failures(cells)
+def test_every_cell_matches_the_budget(result):
+    for filt in _filters(result['preset'], 'sa-off'):
+        cells = _cells(result, filt, ALL)
+        assert len(cells) == 12 and all(c['n'] == RUNS for c in cells), filt
+        assert not _failures(cells), filt
 
 
 def test_along_track_is_unbiased_in_both_filters(result):
-    for filt in mc.FILTERS:
+    for filt in _filters(result['preset'], 'sa-off'):
         for c in _cells(result, filt, ('along_track',)):
             # mean error within 3 standard errors of a mean of RUNS runs
             assert abs(c['sample_mean']) < 3 * c['sample_rms'] / RUNS**0.5, (filt, c)
@@ -102,6 +110,7 @@ def test_speed_matches_the_budget_once_quantization_is_removed_from_both(unquant
 @pytest.fixture(scope='module', params=['sa-off', 'dgps'])
 def phase_filter(request):
     return mc.compare(request.param, RUNS, at=TIMES, processes=2, odometer='counted',
+                      filters=_filters(request.param, 'dgps'),
                       overrides={'filter.odometer_quantization_model': 'phase',
                                  'analysis.odometer_quantization': 'exact'})
 
@@ -110,7 +119,7 @@ def test_phase_filter_matches_its_budget_but_speed_at_the_outage_end(phase_filte
     # The budget, the linearized filter and the EKF all carry the pulse phase
     # (sensitivity.Step.substitute): everything agrees, speed at steady state too; speed
     # at 1500 s keeps the sawtooth deviation of the counted pulses.
-    for filt in mc.FILTERS:
+    for filt in _filters(phase_filter['preset'], 'dgps'):
         cells = [c for c in _cells(phase_filter, filt, ALL)
                  if not (c['state'] == 'speed' and c['time_s'] == 1500.0)]
         assert len(cells) == 11 and not _failures(cells), filt
