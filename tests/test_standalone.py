@@ -91,3 +91,11 @@ def test_ci_runs_the_suite_and_the_demo_in_a_clone_with_nothing_beside_it():
     assert 'mktemp -d' in ci and 'git clone' in ci
     assert re.search(r'^\s*make -C "\$clone" test\b', ci, re.M)
     assert re.search(r'^\s*make -C "\$clone" demo\b', ci, re.M)
+
+
+def test_no_data_file_is_left_out_of_git():
+    # a file under data/ or the package maps that git ignores or does not track never
+    # reaches a clone (.gitignore's rosbag2_*/ once kept four of the bags out)
+    out = subprocess.run(['git', 'ls-files', '--others', '-z', 'data', 'src/lvnav_sim/maps'],
+                         cwd=ROOT, check=True, capture_output=True).stdout
+    assert not [name for name in out.decode().split('\0') if name]
