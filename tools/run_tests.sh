@@ -11,4 +11,10 @@ done
 for a in "$@"; do
   case "$a" in -*) ;; *) [ -e "${a%%::*}" ] && paths=() && break ;; esac
 done
-exec tools/in_netns.sh python -m pytest "${paths[@]}" "$@"
+# Two workers (LVNAV_TEST_WORKERS, 0: none), each in its own ROS domain (conftest.py): the
+# suite mostly waits on real-time ROS runs, so the second core halves its wall time. One
+# file's tests stay on one worker (module fixtures are built once).
+workers="${LVNAV_TEST_WORKERS:-2}"
+xdist=()
+[ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadfile)
+exec tools/in_netns.sh python -m pytest "${xdist[@]}" "${paths[@]}" "$@"
