@@ -89,8 +89,8 @@ def test_every_carried_bag_is_listed_with_its_licence():
 def test_ci_runs_the_suite_and_the_demo_in_a_clone_with_nothing_beside_it():
     ci = (ROOT / '.ci' / 'run').read_text(encoding='utf-8')
     assert 'mktemp -d' in ci and 'git clone' in ci
-    assert re.search(r'^\s*make -C "\$clone" test\b', ci, re.M)
-    assert re.search(r'^\s*make -C "\$clone" demo\b', ci, re.M)
+    assert re.search(r'^cd "\$clone"$', ci, re.M)
+    assert re.search(r'^make test$', ci, re.M) and re.search(r'^make demo$', ci, re.M)
 
 
 def test_no_data_file_is_left_out_of_git():
