@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from drives import straight_drive
 
 from lvnav_fusion.fusion import FusionCore, Measurement, records_from_simulation, run_offline
 from lvnav_sim.config import load_config
@@ -12,19 +13,7 @@ def _cfg(**overrides):
 
 
 def _drive(duration=30.0, V=10.0, seed=0, heading=0.0):
-    """A hand-built straight drive (no error processes): gyro/odometer at 10 Hz, fixes
-    at 2 Hz with 1.4 m noise, a compass at 2 Hz (records in stamp order)."""
-    rng = np.random.default_rng(seed)
-    recs = []
-    for k in range(int(duration * 10) + 1):
-        t = k / 10
-        recs.append(Measurement.of('gyro', t, 0.0))
-        recs.append(Measurement.of('odometer', t, float(np.floor(V * t / 0.2))))
-        if k % 5 == 0:
-            pos = [V * t * np.sin(heading), V * t * np.cos(heading)]
-            recs.append(Measurement.of('gps', t, np.array(pos) + rng.normal(0, 1.4, 2)))
-            recs.append(Measurement.of('compass', t, heading))
-    return recs
+    return straight_drive(duration, V, seed, heading)
 
 
 def _fuse(recs, cfg=None):

@@ -8,6 +8,7 @@ from types import SimpleNamespace as Msg
 
 import numpy as np
 import pytest
+from drives import straight_drive
 
 from lvnav_fusion.errors import InputRejectedError
 from lvnav_fusion.fusion import FusionCore, Measurement
@@ -29,16 +30,7 @@ def _cfg(**overrides):
 
 def _drive(duration=10.0, V=10.0):
     """Straight North at ``V``: gyro/odometer at 10 Hz, fixes and compass at 2 Hz."""
-    rng = np.random.default_rng(0)
-    recs = []
-    for k in range(int(duration * 10) + 1):
-        t = k / 10
-        recs.append(Measurement.of('gyro', t, 0.0))
-        recs.append(Measurement.of('odometer', t, float(np.floor(V * t / 0.2))))
-        if k % 5 == 0:
-            recs.append(Measurement.of('gps', t, np.array([0.0, V * t]) + rng.normal(0, 1.4, 2)))
-            recs.append(Measurement.of('compass', t, 0.0))
-    return recs
+    return straight_drive(duration, V)
 
 
 def _fuse(recs, cfg=None, now=None):
