@@ -93,7 +93,9 @@ class RecordedDrive:
     ``heading`` (rad, clockwise from North, unwrapped) the nominal motion on it;
     ``measured[sensor]`` (``'gps'``, ``'compass'``, ``'gps_heading'``, ``'odometer'``)
     says at which steps that sensor's message arrived. Sensors missing from
-    ``measured`` follow the configuration's schedule.
+    ``measured`` follow the configuration's schedule. ``map_rows``: the map-matching
+    row of each step (:class:`lvnav_fusion.analysis.map_rows.MapRows`, with
+    ``map_matching.enabled``).
     """
 
     t: np.ndarray
@@ -101,10 +103,11 @@ class RecordedDrive:
     heading: np.ndarray
     measured: Mapping[str, np.ndarray]
     source: str = ''
+    map_rows: Any = None
 
 
 def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str | None = None,
-                         drive: RecordedDrive | None = None,
+                         drive: RecordedDrive | None = None, distinct_steps: bool = True,
                          ) -> tuple[SensitivityProblem, list[str], np.ndarray, list[str]]:
     """The sensitivity problem of a land-vehicle configuration.
 
@@ -115,6 +118,7 @@ def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str | None = None
     ``odometer_scale_factor_bias`` m/pulse, ``compass_bias`` / ``gps_heading_bias``
     deg). ``quantization`` (``exact`` / ``thesis``), when given, replaces the
     configuration's ``analysis.odometer_quantization`` (validated by the schema).
+    ``distinct_steps=False`` builds every step afresh (see :func:`_steps`).
     """
     if quantization is not None:
         cfg = _with_quantization(cfg, quantization)
@@ -143,7 +147,7 @@ def land_vehicle_problem(cfg: Mapping[str, Any], quantization: str | None = None
         Phi_err[sl, sl] = b.Phi
     constants = {'Q_r': Q_r, 'R_r': R_r, 'R_f': _filter_R(ctx), 'Gamma': Gamma, 'Psi': Psi}
     outputs = _outputs(ctx, 0)
-    steps = _steps(ctx, kin, Phi_err, eps, constants, len(outputs))
+    steps = _steps(ctx, kin, Phi_err, eps, constants, len(outputs), distinct_steps)
     problem = SensitivityProblem(sources=sources, P_r0=P_r0, P_f0=ctx.lin.P0_f, steps=steps,
                                  times=ctx.t, output_names=[o.name for o in outputs])
     return (problem, [o.unit for o in outputs], np.array([o.factor for o in outputs]),
@@ -163,7 +167,7 @@ def _with_quantization(cfg: Mapping[str, Any], quantization: str) -> Mapping[str
 
 def _check_supported(cfg: Mapping[str, Any], drive: RecordedDrive | None) -> None:
     """What the analysis cannot represent: no gyro, a route preset, random blockage,
-    map-matching on a recorded drive."""
+    map-matching on a recorded drive without its map rows."""
     run = AnalysisRun.from_config(cfg)
     if not GYRO.enabled(cfg):
         raise ReferenceSystemError('the Chapter 5 filter needs the rate gyro (gyro.enabled)')
@@ -173,10 +177,10 @@ def _check_supported(cfg: Mapping[str, Any], drive: RecordedDrive | None) -> Non
             'presets use straight, lane_change, wander or turn90')
     if drive is None and run.random_blockage:
         raise ReferenceSystemError('gps.blockage is random; the analysis needs a schedule')
-    if drive is not None and MAP_MATCHING.enabled(cfg):
+    if drive is not None and MAP_MATCHING.enabled(cfg) and drive.map_rows is None:
         raise ReferenceSystemError(
-            'map-matching from a recorded drive is not supported yet (the map bias needs '
-            'the road geometry); use --set map_matching.enabled=false')
+            'map-matching from a recorded drive needs its map rows (the road normal at '
+            'each nominal point: budget.drive_from_bag builds them from the road map)')
 
 
 def _context(cfg: Mapping[str, Any], drive: RecordedDrive | None) -> ReferenceContext:
@@ -308,52 +312,49 @@ def _kinematic_Phi(ctx: ReferenceContext, kin: list[str], V: float, th: float) -
 
 
 def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: float,
-           constants: Mapping[str, np.ndarray], s_out: int) -> list[Step]:
-    """One :class:`Step` per sample; a step equal to the one before is shared (its
-    cached combined products with it)."""
-    lin, T, nk = ctx.lin, ctx.T, len(kin)
+           constants: Mapping[str, np.ndarray], s_out: int, distinct: bool = True,
+           ) -> list[Step]:
+    """One :class:`Step` per sample, built once per distinct step: the sensors' rows of
+    each sample are keyed with the nominal motion (the kinematic ``Phi_r``, the output
+    heading, ``xi_u``) and the filter's transition, and a step whose key was seen shares
+    that step's ``Step`` (a piecewise-constant nominal has a few distinct steps; any
+    other nominal just has more). ``distinct=False`` builds every step afresh (the
+    reference the cache is tested against)."""
+    lin, T, nk, K = ctx.lin, ctx.T, len(kin), ctx.t.size
     m = len(lin.names)
     substitute = next((sub for s in ctx.sensors()
                        if (sub := s.substitution(ctx)) is not None), None)
-    steps: list[Step] = []
-    prev: Step | None = None
-    kin_cache: dict[tuple[float, float], np.ndarray] = {}
+    of_step = (lin.transition_of_step if lin.transition_of_step is not None
+               else np.arange(K - 1))
+    phi_cache: dict[tuple[float, float], np.ndarray] = {}
     out_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-    K = ctx.t.size
+    built: dict[tuple, Step] = {}
+    steps: list[Step] = []
     for k in range(K):
-        th, V = float(ctx.heading[k]), float(ctx.speed[k])
-        th_mid = th + 0.5 * ctx.yaw[k] * T
-        key = (round(th_mid, 12), round(V, 12))
-        if key not in kin_cache:
-            kin_cache[key] = _kinematic_Phi(ctx, kin, V, th_mid)
-        Phi_r = Phi_err.copy()
-        Phi_r[:nk, :nk] = kin_cache[key]
+        th, V, yaw = float(ctx.heading[k]), float(ctx.speed[k]), float(ctx.yaw[k])
+        th_mid = th + 0.5 * yaw * T
+        kin_key = (round(th_mid, 12), round(V, 12))
         H_r, H_f, measured, dz = _measurement_rows(ctx, k, m)
-        if th not in out_cache:              # the outputs depend on the heading only
-            out_cache.clear()
-            out_cache[th] = _output_matrices(ctx, k, s_out, m)
-        C_r, C_f = out_cache[th]
         kf = min(k, K - 2)
-        xi_u = np.array([eps * ctx.yaw[k]]) if eps and ctx.yaw[k] else None
-        st = Step(Phi_r=Phi_r, Q_r=constants['Q_r'], H_r=H_r, R_r=constants['R_r'], C_r=C_r,
-                  Phi_f=lin.Phi_f[kf], Q_f=lin.Q_f[kf], H_f=H_f, R_f=constants['R_f'],
-                  C_f=C_f, B=lin.B[kf], Gamma=constants['Gamma'], Psi=constants['Psi'],
-                  measured=measured, xi_u=xi_u, dz=dz if np.any(dz) else None,
-                  substitute=substitute)
-        if prev is not None and _same_step(prev, st):
-            steps.append(prev)                              # share: cached combined products
-            continue
+        key = (kin_key, th, int(of_step[kf]), eps * yaw, measured.tobytes(), H_r.tobytes(),
+               H_f.tobytes(), dz.tobytes())
+        st = built.get(key) if distinct else None
+        if st is None:
+            if kin_key not in phi_cache:
+                phi_cache[kin_key] = Phi_err.copy()
+                phi_cache[kin_key][:nk, :nk] = _kinematic_Phi(ctx, kin, V, th_mid)
+            if th not in out_cache:              # the outputs depend on the heading only
+                out_cache[th] = _output_matrices(ctx, k, s_out, m)
+            C_r, C_f = out_cache[th]
+            xi_u = np.array([eps * yaw]) if eps and yaw else None
+            st = built[key] = Step(
+                Phi_r=phi_cache[kin_key], Q_r=constants['Q_r'], H_r=H_r, R_r=constants['R_r'],
+                C_r=C_r, Phi_f=lin.Phi_f[kf], Q_f=lin.Q_f[kf], H_f=H_f, R_f=constants['R_f'],
+                C_f=C_f, B=lin.B[kf], Gamma=constants['Gamma'], Psi=constants['Psi'],
+                measured=measured, xi_u=xi_u, dz=dz if np.any(dz) else None,
+                substitute=substitute)
         steps.append(st)
-        prev = st
     return steps
-
-
-def _same_step(prev: Step, st: Step) -> bool:
-    """Whether ``st`` equals ``prev`` (no deterministic input in either)."""
-    if st.xi_u is not None or st.dz is not None or prev.xi_u is not None or prev.dz is not None:
-        return False
-    return all(np.array_equal(getattr(prev, f), getattr(st, f))
-               for f in ('measured', 'Phi_r', 'Phi_f', 'Q_f', 'B', 'H_r', 'H_f', 'C_r', 'C_f'))
 
 
 def _notes(ctx: ReferenceContext, names: list[str]) -> list[str]:

@@ -11,6 +11,11 @@
   thesis drops: ``p_m' = -sin(Theta) dV - V cos(Theta) dTheta``), a kinematic state; the
   map says "on the centerline" (``z = 0``), so a lane change or in-lane wander enters as
   the deterministic ``dz = -H_f xbar_f``; white noise ``map_matching.reference_noise_rms_m``.
+  A recorded drive (``ctx.drive.map_rows``, :mod:`lvnav_fusion.analysis.map_rows`): the row
+  is the road's unit normal at each nominal point, measured at the bag's map-matched
+  poses, ``dz`` the nominal's offset from the centreline, ``R_f`` the poses' covariance
+  across the road, and the recorded matcher's error beyond a perfect match one more
+  white noise (group ``map-matching``).
 """
 
 from __future__ import annotations
@@ -107,24 +112,48 @@ class MapMatching(Sensor):
         F[i, 2], F[i, 4] = -math.sin(th), -V * math.cos(th)
 
     def reference_noise(self, ctx: Any) -> list[ReferenceNoise]:
-        return [ReferenceNoise(NAME, ctx.typed(MapReference).noise_rms_m ** 2,
-                               'map-matching noise', 'map-matching')]
+        noise = [ReferenceNoise(NAME, ctx.typed(MapReference).noise_rms_m ** 2,
+                                'map-matching noise', 'map-matching')]
+        rows = _map_rows(ctx)
+        if rows is not None and rows.matcher_error_m2:
+            noise.append(ReferenceNoise(NAME, rows.matcher_error_m2,
+                                        'map-matching error of the recorded poses',
+                                        'map-matching'))
+        return noise
 
     def filter_R(self, ctx: Any) -> np.ndarray:
+        rows = _map_rows(ctx)
+        if rows is not None and rows.filter_variance_m2:
+            return np.array([[rows.filter_variance_m2]])
         return ctx.model.default_R(CROSS_TRACK)
+
+    def notes(self, ctx: Any) -> list[str]:
+        rows = _map_rows(ctx)
+        return list(rows.notes) if rows is not None else []
 
     def reference_step(self, ctx: Any, k: int, H_r: np.ndarray, H_f: np.ndarray,
                        measured: np.ndarray, dz: np.ndarray) -> None:
-        road = ctx.typed(MapReference).road_heading_rad
+        rows = _map_rows(ctx)
+        road = (ctx.typed(MapReference).road_heading_rad if rows is None
+                else float(rows.road_heading_rad[k]))
         ri, j = ctx.ri, ctx.row(NAME)
         c, s = math.cos(road), math.sin(road)
         H_r[j, ri['px']], H_r[j, ri['py']] = c, -s       # Eq. 5.62: p_x + p_m
         H_r[j, ri['map_bias']] = 1.0
         xbar = ctx.lin.xbar_f[k]
         H_f[j] = ctx.model.measure(CROSS_TRACK, xbar, road_heading_rad=road)[1][0]
+        if rows is not None:       # a recorded drive: its road, schedule and map bias
+            measured[j] = bool(rows.measured[k])
+            dz[j] = float(rows.dz[k])
+            return
         measured[j] = True
         # the map says "on the centerline": z = 0, the filter predicts its lateral offset
         dz[j] = 0.0 - float(H_f[j] @ xbar)
+
+
+def _map_rows(ctx: Any) -> Any:
+    """The recorded drive's map rows (``MapRows``), or None (a preset's straight road)."""
+    return getattr(ctx.drive, 'map_rows', None)
 
 
 SENSOR = MapMatching()
