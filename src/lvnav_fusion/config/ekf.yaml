@@ -78,6 +78,11 @@ ekf_node:
     fusion.gps_heading.delay_s: 0.0
     # Latency of the map-matched pose input, s.
     fusion.mapmatch.delay_s: 0.0
+    # How late a map-matched pose may arrive, s behind the filter's newest stamp, and
+    # still be fused at its stamp (rewind and replay, robot_localization's
+    # smooth_lagged_data + history_length); 0: filter.reorder_window_s. The pose is
+    # computed from the filter's own output, so it always comes late (docs/demo.md).
+    fusion.mapmatch.max_lag_s: 0.0
     # Read the sensors' mounts from /tf_static (tf2_msgs/TFMessage, transient local, as
     # tf2's static broadcaster publishes): an Imu input whose message's header.frame_id
     # is below base_link_frame in the static tree (a chain of transforms is composed)

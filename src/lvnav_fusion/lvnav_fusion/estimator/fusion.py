@@ -50,6 +50,12 @@ delay); without a position fix accepted for ``fusion.aiding_timeout_s`` the odom
 scale-factor bias is a consider state (only position aiding observes it); fixes rejected
 for ``fusion.gps.reset_after_s`` reset the position to the fix
 (:mod:`lvnav_fusion.estimator.recovery`, counted ``reset``).
+
+Lagging inputs (robot_localization's ``smooth_lagged_data`` with ``history_length``): a
+record of an input with ``fusion.<input>.max_lag_s`` (the map-matched pose, computed from
+the filter's own output and arriving that much later) is applied at its stamp when it is
+up to that long behind the newest stamp (rewind, replay); the history is kept that long.
+Older, it is ``stale`` and never a restart candidate (it cannot mean the source restarted).
 """
 
 from __future__ import annotations
@@ -119,8 +125,10 @@ class FusionCore(StartUp, Reordering):
         self.model = model or FilterModel.from_config(cfg)
         self.ekf = NavigationEKF(self.model, gate_probability=cfg['filter.gate_probability'])
         self.delay_s = _input_delays(cfg)
-        self.window_s = float(cfg['filter.reorder_window_s']) + max(self.delay_s.values(),
-                                                                     default=0.0)
+        self.lag_s = _input_lags(cfg)
+        self.late_s = float(cfg['filter.reorder_window_s']) + max(self.delay_s.values(),
+                                                                   default=0.0)
+        self.window_s = max([self.late_s, *self.lag_s.values()])   # the history kept
         self.aiding_timeout_s = float(cfg['fusion.aiding_timeout_s'])
         self.reset_after_s = float(cfg['fusion.gps.reset_after_s'])
         self._dead_reckoning = bool(cfg['gyro.enabled'] and cfg['odometer.enabled'])
@@ -226,7 +234,9 @@ class FusionCore(StartUp, Reordering):
             meas = Measurement(kind, meas.stamp - delay, meas.value, meas.cov)
         stamp = meas.stamp
         newest = self._newest
-        if newest is not None and stamp < newest - self.window_s:
+        if newest is not None and stamp < newest - self.lag_s.get(kind, self.late_s):
+            if kind in self.lag_s:       # a lagging input's old record restarts nothing
+                return self._reject(kind, 'stale')
             return self._candidate(meas, now, 'stale')
         if self.ahead(stamp):
             return self._candidate(meas, now, 'future')
@@ -354,6 +364,20 @@ def _input_delays(cfg: Mapping[str, Any]) -> dict[str, float]:
         key = spec.topic_key.rsplit('.', 1)[0] + '.delay_s'
         if key in cfg and spec.selected(cfg):
             out[spec.kind] = max(out.get(spec.kind, 0.0), float(cfg[key]))
+    return out
+
+
+def _input_lags(cfg: Mapping[str, Any]) -> dict[str, float]:
+    """How late (s behind the newest stamp) each record kind with a
+    ``fusion.<input>.max_lag_s`` above 0 may arrive and still be applied at its stamp (its
+    own reorder window, at least ``filter.reorder_window_s`` plus the delays)."""
+    out: dict[str, float] = {}
+    base = float(cfg['filter.reorder_window_s']) + max(_input_delays(cfg).values(),
+                                                       default=0.0)
+    for spec in sensors.INPUTS.values():
+        key = spec.topic_key.rsplit('.', 1)[0] + '.max_lag_s'
+        if key in cfg and spec.selected(cfg) and float(cfg[key]) > 0.0:
+            out[spec.kind] = max(out.get(spec.kind, base), float(cfg[key]))
     return out
 
 
