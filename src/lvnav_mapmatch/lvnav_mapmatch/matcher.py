@@ -118,6 +118,8 @@ class CostMatcher:
         self.map = roadmap
         self.p = params or MatcherParams()
         self._cost = RoadCost(roadmap, self.p)  # Eq. 4.1 against the map
+        sigma2 = self.p.default_position_sigma_m ** 2
+        self._default_inv = self._mahalanobis_inv(sigma2, 0.0, sigma2)
         self.n_reinit = 0  # initializations of the candidates (the first one included)
         self.n_offroad = 0
         self.reset()
@@ -130,7 +132,7 @@ class CostMatcher:
         self.locked = False
         self.updates_since_init = 0
         self.last_t: float | None = None
-        self.last_xy: np.ndarray | None = None
+        self.last_xy: tuple[float, float] | None = None
         self.last_heading: float | None = None
         self.last_status = 'no_road'
 
@@ -162,25 +164,30 @@ class CostMatcher:
             raise MatchInputError(f'estimate speed must be finite, got {speed}')
         P = est.covariance
         if P is None:
-            Pxy = np.eye(2) * self.p.default_position_sigma_m ** 2
-            var_h = 0.0
-        else:
-            P = np.asarray(P, dtype=float)
-            if P.shape not in ((2, 2), (4, 4)) or not np.all(np.isfinite(P)):
-                raise MatchInputError(f'estimate covariance must be a finite 2x2 or 4x4 '
-                                      f'matrix, got shape {P.shape}')
-            Pxy = 0.5 * (P[:2, :2] + P[:2, :2].T)
-            tol = -1e-9 * max(1.0, float(Pxy[0, 0] + Pxy[1, 1]))
-            if min(Pxy[0, 0], Pxy[1, 1], Pxy[0, 0] * Pxy[1, 1] - Pxy[0, 1] ** 2) < tol:
-                raise MatchInputError('estimate position covariance is not positive '
-                                      'semi-definite')
-            var_h = float(P[2, 2]) if P.shape == (4, 4) else 0.0
-            if var_h < 0.0:
-                raise MatchInputError('estimate heading variance is negative')
+            return self._default_inv, 0.0, heading, speed
+        P = np.asarray(P, dtype=float)
+        if P.shape not in ((2, 2), (4, 4)) or not np.isfinite(P).all():
+            raise MatchInputError(f'estimate covariance must be a finite 2x2 or 4x4 '
+                                  f'matrix, got shape {P.shape}')
+        rows = P.tolist()
+        # the symmetric part of the position block, 0.5 (P + P^T)
+        p00, p01, p11 = 0.5 * (rows[0][0] + rows[0][0]), 0.5 * (rows[0][1] + rows[1][0]), \
+            0.5 * (rows[1][1] + rows[1][1])
+        tol = -1e-9 * max(1.0, p00 + p11)
+        if min(p00, p11, p00 * p11 - p01 ** 2) < tol:
+            raise MatchInputError('estimate position covariance is not positive '
+                                  'semi-definite')
+        var_h = rows[2][2] if len(rows) == 4 else 0.0
+        if var_h < 0.0:
+            raise MatchInputError('estimate heading variance is negative')
+        return self._mahalanobis_inv(p00, p01, p11), var_h, heading, speed
+
+    def _mahalanobis_inv(self, p00: float, p01: float, p11: float) -> np.ndarray:
+        """``(P + sigma_map^2 I)^-1`` of a position covariance (D5's correction prior)."""
         s2 = self.p.map_sigma_m ** 2
-        a, b, c = Pxy[0, 0] + s2, Pxy[0, 1], Pxy[1, 1] + s2
-        inv = np.array([[c, -b], [-b, a]]) / (a * c - b * b)  # (P + sigma_map^2 I)^-1
-        return inv, var_h, heading, speed
+        a, b, c = p00 + s2, p01, p11 + s2
+        det = a * c - b * b
+        return np.array([[c / det, -b / det], [-b / det, a / det]])
 
     # ------------------------------------------------------------------ the algorithm
     def _initialize(self, xy: np.ndarray) -> None:
@@ -205,14 +212,15 @@ class CostMatcher:
         """One update of every candidate (Eq. 4.9-4.12), elimination, merging, lock."""
         P_inv, var_h, heading, speed = self._check(est)
         p = self.p
-        xy = np.array([float(est.x), float(est.y)])
-        moved, speed_eff, turn_rate = self._motion(est.t, xy, heading, speed)
-        self.last_t, self.last_xy, self.last_heading = float(est.t), xy, heading
+        t, x, y = float(est.t), float(est.x), float(est.y)
+        moved, speed_eff, turn_rate = self._motion(t, (x, y), heading, speed)
+        xy = np.array([x, y])
+        self.last_t, self.last_xy, self.last_heading = t, (x, y), heading
         if len(self.c) == 0:
             self._initialize(xy)
             if len(self.c) == 0:
                 self.last_status = 'no_road'
-                return Match(t=float(est.t), status='no_road', locked=False, confidence=0.0,
+                return Match(t=t, status='no_road', locked=False, confidence=0.0,
                              n_candidates=0)
             weight = 1.0
         else:
@@ -223,19 +231,19 @@ class CostMatcher:
         if p.turn_rate_ref_rad_s > 0.0:  # while turning, the road heading is ill-defined
             psi_theta2 /= 1.0 + (turn_rate / p.turn_rate_ref_rad_s) ** 2
         first = self.updates_since_init == 0
-        cstar, point, seg, reverse, jump, *own = self._cost.best(
-            xy[None, :] + self.c.delta, self.c.seg, heading, psi_theta2, use_heading,
-            0.0 if first else p.standstill_switch_cost * (1.0 - w_move))
         c = self.c
-        if not first and w_move >= 0.5:
-            cstar, point, seg, reverse, jump = self._add_twins(cstar, point, seg, reverse, jump,
-                                                               own)
+        corr = xy + c.delta  # Eq. 4.9-4.10
+        b = self._cost.best(corr, c.seg, heading, psi_theta2, use_heading,
+                            0.0 if first else p.standstill_switch_cost * (1.0 - w_move))
+        cstar, point, seg, reverse, jump = b.cost, b.point, b.seg, b.reverse, b.jump
+        if not first and w_move >= 0.5 and b.left.any():
+            cstar, point, seg, reverse, jump = self._add_twins(b)
+            corr = xy + c.delta
         if p.psi_p > 0.0:  # the correction's size against the estimate's covariance
             cstar = cstar + p.psi_p ** 2 * np.einsum('ni,ij,nj->n', c.delta, P_inv, c.delta)
         c.S += weight * cstar  # Eq. 4.7-4.8 (distance-weighted)
         a = p.recent_alpha
         c.recent = cstar.copy() if first else (1.0 - a) * c.recent + a * cstar
-        corr = xy[None, :] + c.delta
         # Eq. 4.11-4.12, the step per distance driven (D11): lambda after one cost spacing
         lam = p.lam if first else 1.0 - (1.0 - p.lam) ** w_move
         c.delta = c.delta + lam * (point - corr)
@@ -243,46 +251,44 @@ class CostMatcher:
         c.run = np.where(jump, 0, c.run + 1)
         self.updates_since_init += 1
         self._eliminate_and_merge()
-        return self._decide(float(est.t))
+        return self._decide(t)
 
-    def _motion(self, t: float, xy: np.ndarray, heading: float | None,
+    def _motion(self, t: float, xy: tuple[float, float], heading: float | None,
                 speed: float | None) -> tuple[float, float, float]:
         """Distance moved since the last update (D11: at most the filter's speed times dt, not
         the fixes' jitter), the speed used to trust the heading, and the turn rate (rad/s)."""
-        moved = 0.0 if self.last_xy is None else float(np.hypot(*(xy - self.last_xy)))
-        dt = t - self.last_t if self.last_t is not None else 0.0
+        if self.last_xy is None:
+            return 0.0, (speed if speed is not None else 0.0), 0.0
+        moved = float(np.hypot(xy[0] - self.last_xy[0], xy[1] - self.last_xy[1]))
+        dt = t - self.last_t
         speed_eff = speed if speed is not None else (moved / dt if dt > 0 else 0.0)
         if speed is not None and dt > 0:
             moved = min(moved, abs(speed) * dt)
         turn_rate = 0.0
-        if (heading is not None and self.last_heading is not None and self.last_t is not None
-                and t > self.last_t):
-            turn_rate = wrap_angle(float(heading - self.last_heading)) / (t - self.last_t)
+        if heading is not None and self.last_heading is not None and dt > 0:
+            turn_rate = wrap_angle(float(heading - self.last_heading)) / dt
         return moved, speed_eff, turn_rate
 
-    def _add_twins(self, cstar, point, seg, reverse, jump, own) -> tuple[np.ndarray, ...]:
+    def _add_twins(self, b) -> tuple[np.ndarray, ...]:
         """D13: a candidate leaving its way for a nearly parallel one (a shallow branch)
-        leaves a twin on it (``own``: its best pair there); both are tracked until the cost
-        tells them apart. Returns the per-candidate arrays with the twins appended."""
+        leaves a twin on it (``b.own_*``: its best pair there); both are tracked until the
+        cost tells them apart. Returns the per-candidate arrays with the twins appended."""
         c = self.c
-        old_seg, new_seg = np.maximum(c.seg, 0), np.maximum(seg, 0)
-        twins = np.flatnonzero(np.isfinite(own[0]) & (c.seg >= 0) & (seg >= 0)
-                               & (self.map.way_id[new_seg] != self.map.way_id[old_seg]))
+        twins = np.flatnonzero(b.left & np.isfinite(b.own_cost))
         if len(twins):
-            dh = wrap_angle(self.map.heading[new_seg[twins]]
-                            - self.map.heading[old_seg[twins]])
+            dh = wrap_angle(self.map.heading[b.seg[twins]] - self.map.heading[c.seg[twins]])
             twins = twins[np.abs(np.abs(dh) - math.pi / 2)
                           >= math.pi / 2 - TWIN_MAX_ANGLE_RAD]
         if len(twins):  # only where the old way goes on (not a street's next way)
-            twins = twins[~self._cost.at_way_end(own[2][twins], own[1][twins])]
-        if len(twins):
-            c.append_copies(twins)
-            cstar = np.concatenate([cstar, own[0][twins]])
-            point = np.concatenate([point, own[1][twins]])
-            seg = np.concatenate([seg, own[2][twins]])
-            reverse = np.concatenate([reverse, own[3][twins]])
-            jump = np.concatenate([jump, np.zeros(len(twins), bool)])
-        return cstar, point, seg, reverse, jump
+            twins = twins[~self._cost.at_way_end(b.own_seg[twins], b.own_point[twins])]
+        if not len(twins):
+            return b.cost, b.point, b.seg, b.reverse, b.jump
+        c.append_copies(twins)
+        return (np.concatenate([b.cost, b.own_cost[twins]]),
+                np.concatenate([b.point, b.own_point[twins]]),
+                np.concatenate([b.seg, b.own_seg[twins]]),
+                np.concatenate([b.reverse, b.own_reverse[twins]]),
+                np.concatenate([b.jump, np.zeros(len(twins), bool)]))
 
     def _eliminate_and_merge(self) -> None:
         c, p = self.c, self.p
@@ -311,8 +317,7 @@ class CostMatcher:
             self.last_status = 'off_road'
             self.n_offroad += 1
             return Match(t=t, status='off_road', locked=False, confidence=0.0, n_candidates=0)
-        j = int(np.argmin(c.S))  # Eq. 4.7
-        w = np.exp(-(c.S - c.S[j]) / (2.0 * p.confidence_temperature))
+        j = int(np.argmin(c.S)) if n > 1 else 0  # Eq. 4.7
         seg_j = int(c.seg[j])
         recent = float(c.recent[j])
         if seg_j < 0 or recent > p.offroad_cost:
@@ -324,9 +329,9 @@ class CostMatcher:
             return Match(t=t, status='off_road', locked=False, confidence=0.0,
                          n_candidates=0, best_cost=recent)
         way = int(m.way_id[seg_j])
-        if n == 1:
-            on_way, conf = np.ones(1, bool), 1.0
-        else:
+        conf, w, on_way = 1.0, None, None
+        if n > 1:
+            w = np.exp(-(c.S - c.S[j]) / (2.0 * p.confidence_temperature))
             on_way = (c.seg >= 0) & (m.way_id[np.maximum(c.seg, 0)] == way)
             conf = float(w[on_way].sum() / w.sum())
         settled = int(c.run[j]) >= p.lock_min_updates  # D12: no unconnected jump lately
@@ -339,19 +344,25 @@ class CostMatcher:
         heading = float(m.heading[seg_j])
         if c.reverse[j]:
             heading = wrap_angle(heading + math.pi)
-        ue, un = math.sin(heading), math.cos(heading)  # along-track unit (E, N)
-        u = np.array([ue, un])
-        normal = np.array([un, -ue])  # to the right of travel
-        spread = 0.0
-        if n > 1:
-            along = (c.point[on_way] - c.point[j]) @ u
-            spread = math.sqrt(float(np.sum(w[on_way] * along ** 2) / w[on_way].sum()))
-        s2_ct, s2_at = p.cross_track_sigma_m ** 2, max(p.along_track_sigma_m, spread) ** 2
-        # s_ct^2 n n^T + s_at^2 u u^T (D8)
-        cov = np.array([[s2_ct * un * un + s2_at * ue * ue, (s2_at - s2_ct) * ue * un],
-                        [(s2_at - s2_ct) * ue * un, s2_ct * ue * ue + s2_at * un * un]])
         self.last_status = 'locked' if self.locked else 'acquiring'
         return Match(t=t, status=self.last_status, locked=self.locked, confidence=conf,
                      n_candidates=n, segment=seg_j, way_id=way, xy=c.point[j].copy(),
-                     road_heading_rad=heading, normal=normal, covariance=cov,
+                     road_heading_rad=heading, normal=np.array([math.cos(heading),
+                                                                -math.sin(heading)]),
+                     covariance=self._covariance(heading, j, w, on_way),
                      best_cost=recent, correction=c.delta[j].copy())
+
+    def _covariance(self, heading: float, j: int, w: np.ndarray | None,
+                    on_way: np.ndarray | None) -> np.ndarray:
+        """D8: ``s_ct^2 n n^T + s_at^2 u u^T`` at the road heading (``u`` along, ``n`` the
+        normal to the right of travel), ``s_at`` at least the along-track spread of the
+        candidates ``on_way`` (weights ``w``) around candidate ``j``."""
+        p, c = self.p, self.c
+        ue, un = math.sin(heading), math.cos(heading)  # along-track unit (E, N)
+        spread = 0.0
+        if w is not None:
+            along = (c.point[on_way] - c.point[j]) @ np.array([ue, un])
+            spread = math.sqrt(float(np.sum(w[on_way] * along ** 2) / w[on_way].sum()))
+        s2_ct, s2_at = p.cross_track_sigma_m ** 2, max(p.along_track_sigma_m, spread) ** 2
+        return np.array([[s2_ct * un * un + s2_at * ue * ue, (s2_at - s2_ct) * ue * un],
+                         [(s2_at - s2_ct) * ue * un, s2_ct * ue * ue + s2_at * un * un]])

@@ -5,11 +5,18 @@ corrected position, the best road point near it, all candidates at once.
 one row of constants per segment, the connected pairs within ``connect_hops``, where
 ways end); :meth:`RoadCost.best` evaluates every (candidate, segment) pair of one update.
 Plain numpy + the road map's shapely STRtree; no ROS.
+
+Speed (``make bench``, docs/mapmatch.md): the candidates of one update usually lie within
+a few metres of each other (one to three of them once locked), so one STRtree box query
+around them all gives the segments near every candidate, and the segments' boxes,
+prepared once per map, pick each candidate's pairs: the same pairs, in the same (the
+tree's) order, as one query per candidate, so ties between equal costs break as before.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import shapely
@@ -19,7 +26,23 @@ from lvnav_sim.frames import wrap_angle
 from lvnav_sim.roadmap import RoadMap
 
 SCALAR_MAX_PAIRS = 48  # up to this many (candidate, segment) pairs: the plain-float loop
+CLUSTER_SPAN_M = 60.0  # candidates spread at most this far: one box query around them all
 _TWO_PI = 2.0 * math.pi
+
+
+class Best(NamedTuple):
+    """Per candidate, the best road pair of one update (:meth:`RoadCost.best`)."""
+
+    cost: np.ndarray  # (N,) C*, no_road_cost where no road is within the search radius
+    point: np.ndarray  # (N, 2) the best road point (the corrected position where none)
+    seg: np.ndarray  # (N,) its segment, -1 where none
+    reverse: np.ndarray  # (N,) driven against the segment's direction
+    jump: np.ndarray  # (N,) the segment is not connected to the previous one (eps_c = 1)
+    left: np.ndarray  # (N,) the segment is on another way than the previous one
+    own_cost: np.ndarray  # (N,) the best pair on the previous way (inf where none, D13)
+    own_point: np.ndarray  # (N, 2)
+    own_seg: np.ndarray  # (N,)
+    own_reverse: np.ndarray  # (N,)
 
 
 class RoadCost:
@@ -50,45 +73,62 @@ class RoadCost:
         # one row per segment, gathered once per update: a, d, W d, d^T W d, heading, one-way
         self._seg = np.column_stack([roadmap.xy0, d, Wd, np.einsum('ki,ki->k', Wd, d),
                                      roadmap.heading, roadmap.oneway.astype(float)])
+        self._box = np.column_stack([np.minimum(roadmap.xy0, roadmap.xy1),
+                                     np.maximum(roadmap.xy0, roadmap.xy1)])  # (n, 4)
 
-    def best(self, corr: np.ndarray, prev_seg: np.ndarray, heading: float | None,
-             psi_theta2: float, use_heading: bool, switch_cost: float = 0.0
-             ) -> tuple[np.ndarray, ...]:
-        """Eq. 4.1 minimized over the road near each corrected position ``corr`` (N, 2)
-        (Eq. 4.9-4.10), all at once; ``prev_seg`` (N,) is each candidate's last segment or -1.
-
-        One STRtree query gives every (candidate, segment) pair whose boxes lie within
-        the search radius; costs are computed on the flat pair arrays and reduced to the
-        minimum per candidate. ``switch_cost`` is added to every pair off the candidate's
-        previous way (D11). Returns (C* (N,), best point (N, 2), best segment (N,) or -1,
-        driven backwards (N,), an unconnected jump (N,), and the same four for the best
-        pair on the candidate's previous way (C* inf where there is none, D13)).
-        """
-        p, m = self.p, self.map
-        N = len(corr)
-        r = p.search_radius_m
+    def near(self, corr: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        """The (candidate, segment) pairs whose boxes meet the search box (``search_radius_m``
+        around each corrected position of ``corr`` (N, 2)): ``(ci, K)`` grouped by candidate,
+        ``ci is None`` for one candidate. Candidates within ``CLUSTER_SPAN_M`` of each other
+        take one STRtree query around them all, filtered per candidate with the segments'
+        boxes; spread ones one query per candidate."""
+        r = self.p.search_radius_m
+        tree = self.map.tree
+        if len(corr) == 1:
+            x, y = corr[0].tolist()
+            return None, tree.query(shapely.box(x - r, y - r, x + r, y + r))
+        lo, hi = corr.min(axis=0).tolist(), corr.max(axis=0).tolist()
+        if max(hi[0] - lo[0], hi[1] - lo[1]) <= CLUSTER_SPAN_M:
+            K = tree.query(shapely.box(lo[0] - r, lo[1] - r, hi[0] + r, hi[1] + r))
+            box = self._box[K]  # (M, 4) min x, min y, max x, max y
+            low, high = corr - r, corr + r
+            meets = ((box[None, :, 0] <= high[:, None, 0]) & (box[None, :, 2] >= low[:, None, 0])
+                     & (box[None, :, 1] <= high[:, None, 1]) & (box[None, :, 3] >= low[:, None, 1]))
+            ci, kk = np.nonzero(meets)  # row-major: grouped by candidate, tree order kept
+            return ci, K[kk]
         # the envelope of the diagonal c - r -> c + r is the search box around c
-        boxes = shapely.linestrings(np.stack([corr - r, corr + r], axis=1))
-        ci, K = m.tree.query(boxes)  # pairs: candidate ci near segment K
+        ci, K = tree.query(shapely.linestrings(np.stack([corr - r, corr + r], axis=1)))
         if len(ci) > 1 and np.any(ci[1:] < ci[:-1]):  # group by candidate (shapely does)
             o = np.argsort(ci, kind='stable')
             ci, K = ci[o], K[o]
-        out = (np.full(N, p.no_road_cost), corr.copy(), np.full(N, -1, np.int64),
-               np.zeros(N, bool), np.zeros(N, bool))  # C*, point, segment, reverse, jump
-        own = (np.full(N, np.inf), corr.copy(), np.full(N, -1, np.int64), np.zeros(N, bool))
-        if 0 < len(ci) <= SCALAR_MAX_PAIRS:  # few pairs: plain floats beat numpy's call costs
-            self._pairs_scalar(corr, prev_seg, ci, K, heading, psi_theta2, use_heading,
-                               switch_cost, out, own)
-        elif len(ci):
-            self._pairs_vector(corr, prev_seg, ci, K, heading, psi_theta2, use_heading,
-                               switch_cost, out, own)
-        return (*out, *own)
+        return ci, K
+
+    def best(self, corr: np.ndarray, prev_seg: np.ndarray, heading: float | None,
+             psi_theta2: float, use_heading: bool, switch_cost: float = 0.0) -> Best:
+        """Eq. 4.1 minimized over the road near each corrected position ``corr`` (N, 2)
+        (Eq. 4.9-4.10), all at once; ``prev_seg`` (N,) is each candidate's last segment or -1.
+
+        The pairs of :meth:`near`; costs are computed on the flat pair arrays and reduced
+        to the minimum per candidate. ``switch_cost`` is added to every pair off the
+        candidate's previous way (D11). Pairs whose road point lies beyond the search
+        radius are not candidates' roads (C* = ``no_road_cost`` where none is left).
+        """
+        ci, K = self.near(corr)
+        use_heading = use_heading and heading is not None
+        if len(K) <= SCALAR_MAX_PAIRS:  # few pairs: plain floats beat numpy's call costs
+            return self._pairs_scalar(corr, prev_seg, ci, K, heading, psi_theta2,
+                                      use_heading, switch_cost)
+        if ci is None:
+            ci = np.zeros(len(K), dtype=np.int64)
+        return self._pairs_vector(corr, prev_seg, ci, K, heading, psi_theta2, use_heading,
+                                  switch_cost)
 
     def _pairs_vector(self, corr, prev_seg, ci, K, heading, psi_theta2, use_heading,
-                      switch_cost, out, own) -> None:
+                      switch_cost) -> Best:
         """The pairs ``(ci, K)`` (grouped by candidate) on flat numpy arrays, reduced to the
-        minimum per candidate into ``out`` and, on the candidate's own way, ``own``."""
+        minimum per candidate and, on the candidate's own way, to the best pair there."""
         p, m = self.p, self.map
+        N = len(corr)
         r = p.search_radius_m
         S = self._seg[K]
         a, d, Wd, dWd = S[:, 0:2], S[:, 2:4], S[:, 4:6], S[:, 6]
@@ -101,7 +141,7 @@ class RoadCost:
         ex, ey = eps[:, 0], eps[:, 1]
         cost = W[0, 0] * ex * ex + 2.0 * W[0, 1] * ex * ey + W[1, 1] * ey * ey
         rev = np.zeros(len(K), dtype=bool)
-        if use_heading and heading is not None:
+        if use_heading:
             e_f = wrap_angle(S[:, 7] - heading)  # Eq. 4.4, forward along xy0 -> xy1
             e_b = np.where(e_f > 0.0, e_f - math.pi, e_f + math.pi)  # backwards, wrapped
             c_f = psi_theta2 * e_f * e_f
@@ -121,18 +161,25 @@ class RoadCost:
             cost += switch_cost * (has_prev & ~same_way)
         cost[ex * ex + ey * ey > r * r] = np.inf
         starts = np.flatnonzero(np.r_[True, ci[1:] != ci[:-1]])
-        out_c, out_pt, out_seg, out_rev, out_jump = out
+        out_c, out_pt = np.full(N, p.no_road_cost), corr.copy()
+        out_seg, out_rev = np.full(N, -1, np.int64), np.zeros(N, bool)
+        out_jump, out_left = np.zeros(N, bool), np.zeros(N, bool)
         rows, first, best_c = self._group_min(ci, cost, starts)
         out_c[rows] = best_c
         out_pt[rows] = corr[rows] + eps[first]
         out_seg[rows] = K[first]
         out_rev[rows] = rev[first]
         out_jump[rows] = jump[first]
+        out_left[rows] = has_prev[first] & ~same_way[first]
+        own_c, own_pt = np.full(N, np.inf), corr.copy()
+        own_seg, own_rev = np.full(N, -1, np.int64), np.zeros(N, bool)
         rows, first, best_c = self._group_min(ci, np.where(same_way, cost, np.inf), starts)
-        own[0][rows] = best_c
-        own[1][rows] = corr[rows] + eps[first]
-        own[2][rows] = K[first]
-        own[3][rows] = rev[first]
+        own_c[rows] = best_c
+        own_pt[rows] = corr[rows] + eps[first]
+        own_seg[rows] = K[first]
+        own_rev[rows] = rev[first]
+        return Best(out_c, out_pt, out_seg, out_rev, out_jump, out_left,
+                    own_c, own_pt, own_seg, own_rev)
 
     def _reach_of(self, seg: int) -> frozenset:
         """The segments within ``connect_hops`` of ``seg`` (cached)."""
@@ -144,55 +191,72 @@ class RoadCost:
         return got
 
     def _pairs_scalar(self, corr, prev_seg, ci, K, heading, psi_theta2, use_heading,
-                      switch_cost, out, own) -> None:
+                      switch_cost) -> Best:
         """The pair loop of :meth:`best` in plain floats, the same arithmetic in the
-        same order as :meth:`_pairs_vector` (``test_matcher`` checks both give the same matches)."""
-        p, m = self.p, self.map
+        same order as :meth:`_pairs_vector` (``test_matcher`` checks both give the same
+        matches). ``ci is None``: one candidate."""
+        p, way_id = self.p, self.map.way_id
         W00, W01, W11 = float(self._W[0, 0]), float(self._W[0, 1]), float(self._W[1, 1])
         r2 = p.search_radius_m ** 2
-        psi_d2, psi_c2 = p.psi_d ** 2, p.psi_c ** 2
-        seg_rows = self._seg[K].tolist()
-        ways = m.way_id[K].tolist()
-        prev_segs = prev_seg.tolist()
-        prev_way = [int(m.way_id[s]) if s >= 0 else None for s in prev_segs]
-        corr_l = corr.tolist()
-        best: dict[int, tuple] = {}
-        best_own: dict[int, tuple] = {}
-        for j, k, row, way in zip(ci.tolist(), K.tolist(), seg_rows, ways, strict=True):
-            x0, y0, dx, dy, wdx, wdy, dwd, seg_h, oneway = row
-            cx, cy = corr_l[j]
-            diffx, diffy = x0 - cx, y0 - cy
-            t = -(diffx * wdx + diffy * wdy) / dwd
-            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-            ex, ey = diffx + t * dx, diffy + t * dy
-            cost = W00 * ex * ex + 2.0 * W01 * ex * ey + W11 * ey * ey
-            rev = False
-            if use_heading and heading is not None:
-                e_f = (seg_h - heading + math.pi) % _TWO_PI - math.pi
-                e_b = e_f - math.pi if e_f > 0.0 else e_f + math.pi
-                c_f = psi_theta2 * e_f * e_f
-                c_b = psi_theta2 * e_b * e_b + psi_d2 * oneway
-                rev = c_b < c_f
-                cost += c_b if rev else c_f
-            prev = prev_segs[j]
-            jump = prev >= 0 and k not in self._reach_of(prev)
-            if p.psi_c > 0.0:
-                cost += psi_c2 * jump
-            same_way = prev >= 0 and way == prev_way[j]
-            if switch_cost > 0.0:
-                cost += switch_cost * (prev >= 0 and not same_way)
-            if ex * ex + ey * ey > r2:
-                continue
-            if j not in best or cost < best[j][0]:
-                best[j] = (cost, cx + ex, cy + ey, k, rev, jump)
-            if same_way and (j not in best_own or cost < best_own[j][0]):
-                best_own[j] = (cost, cx + ex, cy + ey, k, rev)
-        out_c, out_pt, out_seg, out_rev, out_jump = out
-        for j, (cost, px, py, k, rev, jump) in best.items():
-            out_c[j], out_pt[j, 0], out_pt[j, 1] = cost, px, py
-            out_seg[j], out_rev[j], out_jump[j] = k, rev, jump
-        for j, (cost, px, py, k, rev) in best_own.items():
-            own[0][j], own[1][j, 0], own[1][j, 1], own[2][j], own[3][j] = cost, px, py, k, rev
+        psi_d2, psi_c2, has_psi_c = p.psi_d ** 2, p.psi_c ** 2, p.psi_c > 0.0
+        no_road = p.no_road_cost
+        pairs_of = list(zip(K.tolist(), self._seg[K].tolist(), way_id[K].tolist(),
+                            strict=True))
+        corr_l, prev_l = corr.tolist(), prev_seg.tolist()
+        groups = [pairs_of] if ci is None else self._groups(ci.tolist(), pairs_of, len(corr_l))
+        out, own = [], []
+        for (cx, cy), prev, pairs in zip(corr_l, prev_l, groups, strict=True):
+            has_prev = prev >= 0
+            prev_way = int(way_id[prev]) if has_prev else None
+            reach = self._reach_of(prev) if has_prev else ()
+            best = best_own = None
+            for k, row, way in pairs:
+                x0, y0, dx, dy, wdx, wdy, dwd, seg_h, oneway = row
+                diffx, diffy = x0 - cx, y0 - cy
+                t = -(diffx * wdx + diffy * wdy) / dwd
+                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                ex, ey = diffx + t * dx, diffy + t * dy
+                if ex * ex + ey * ey > r2:
+                    continue
+                cost = W00 * ex * ex + 2.0 * W01 * ex * ey + W11 * ey * ey
+                rev = False
+                if use_heading:
+                    e_f = (seg_h - heading + math.pi) % _TWO_PI - math.pi
+                    e_b = e_f - math.pi if e_f > 0.0 else e_f + math.pi
+                    c_f = psi_theta2 * e_f * e_f
+                    c_b = psi_theta2 * e_b * e_b + psi_d2 * oneway
+                    rev = c_b < c_f
+                    cost += c_b if rev else c_f
+                jump = has_prev and k not in reach
+                if has_psi_c:
+                    cost += psi_c2 * jump
+                same_way = has_prev and way == prev_way
+                if switch_cost > 0.0:
+                    cost += switch_cost * (has_prev and not same_way)
+                if best is None or cost < best[0]:
+                    best = (cost, cx + ex, cy + ey, k, rev, jump, has_prev and not same_way)
+                if same_way and (best_own is None or cost < best_own[0]):
+                    best_own = (cost, cx + ex, cy + ey, k, rev)
+            out.append(best or (no_road, cx, cy, -1, False, False, False))
+            own.append(best_own or (math.inf, cx, cy, -1, False))
+        return self._as_best(out, own)
+
+    @staticmethod
+    def _groups(ci: list, pairs: list, n: int) -> list[list]:
+        """The pairs of each of the ``n`` candidates, in order (``ci``: each pair's)."""
+        groups: list[list] = [[] for _ in range(n)]
+        for j, pair in zip(ci, pairs, strict=True):
+            groups[j].append(pair)
+        return groups
+
+    @staticmethod
+    def _as_best(out: list, own: list) -> Best:
+        """The plain-float loop's per-candidate tuples as the arrays of :class:`Best`."""
+        o = np.array(out, dtype=float).reshape(-1, 7)
+        w = np.array(own, dtype=float).reshape(-1, 5)
+        return Best(o[:, 0], o[:, 1:3], o[:, 3].astype(np.int64), o[:, 4] != 0.0,
+                    o[:, 5] != 0.0, o[:, 6] != 0.0, w[:, 0], w[:, 1:3],
+                    w[:, 3].astype(np.int64), w[:, 4] != 0.0)
 
     @staticmethod
     def _group_min(ci: np.ndarray, cost: np.ndarray, starts: np.ndarray):

@@ -66,6 +66,10 @@ class SpatialIndex:
             return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
         counts = np.maximum(1, np.ceil(self.length[segments] / spacing_m).astype(int)) + 1
         seg_rep = np.repeat(segments, counts)
-        offsets = np.concatenate([np.linspace(0.0, 1.0, c) for c in counts])
+        # np.linspace(0, 1, c) per segment, all at once (the same floats: i * (1 / (c - 1)))
+        ends = np.cumsum(counts)
+        offsets = (np.arange(ends[-1]) - np.repeat(ends - counts, counts)) \
+            * np.repeat(1.0 / (counts - 1), counts)
+        offsets[ends - 1] = 1.0
         pts = self.xy0[seg_rep] + offsets[:, None] * (self.xy1[seg_rep] - self.xy0[seg_rep])
         return pts, seg_rep
