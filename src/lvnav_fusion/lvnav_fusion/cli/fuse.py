@@ -22,6 +22,10 @@ yaw rate and speed (the odometry is then in frame ``odom``, ``/tf`` has no ``map
 odom`` and there is no fused fix until fixes align ``map``); a run whose filter never
 starts ends with one line naming what it waited for (e.g. ``waiting for a yaw rate
 (gyro) or a position fix (gps)``), exit code 1.
+Sensor mounts from the bag's ``/tf_static`` as ``ekf_node`` takes them from the topic
+(:class:`lvnav_fusion.ros.mounting.TfStaticMounts`, in bag order: a frame below
+``base_link`` in the static tree wins over ``fusion.<input>.mount_*_deg``; refused
+transforms are counted under ``tf_static``); ``--no-tf-static`` ignores it.
 ``--recover`` fuses the readable part of a truncated or corrupt bag (what was skipped
 is in the report's ``bag_problems`` and on stderr); without it a damaged bag ends the
 command with one line naming the file and the byte offset, exit code 2.
@@ -35,7 +39,7 @@ import json
 import math
 import shutil
 import sys
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -43,8 +47,8 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion import sensors
+from lvnav_fusion.cli.fuse_report import fuse_report
 from lvnav_fusion.errors import FusionError, InputRejectedError
-from lvnav_fusion.estimator.filter_model import State
 from lvnav_fusion.estimator.fusion import Estimate, FusionCore
 from lvnav_fusion.ros.adapters import (
     DIAGNOSTICS_TOPIC,
@@ -57,12 +61,15 @@ from lvnav_fusion.ros.adapters import (
     to_measurement,
 )
 from lvnav_fusion.ros.inputs import topic_inputs
+from lvnav_fusion.ros.mounting import TF_STATIC_INPUT, TfStaticMounts, transforms_of
 from lvnav_fusion.ros.tf import (
     FIX_TOPIC,
     FIX_TYPE,
+    TF_STATIC_TOPIC,
     TF_TOPIC,
     TF_TYPE,
     FusionFrames,
+    TfSettings,
     datum_of,
     has_absolute_position,
 )
@@ -102,6 +109,8 @@ def register(subparsers: Any) -> None:
                    help=f'use only these input kinds ({", ".join(INPUT_KINDS)})')
     p.add_argument('--gps-until', type=seconds, default=None, metavar='SECONDS',
                    help='withhold fixes from this many seconds after the start')
+    p.add_argument('--no-tf-static', dest='tf_static', action='store_false',
+                   help="ignore the bag's /tf_static (sensor mounts: parameters only)")
     p.add_argument('--recover', action='store_true',
                    help='fuse the readable part of a truncated or corrupt bag')
     p.add_argument('--report', default=None, metavar='FILE', help='statistics as JSON')
@@ -128,7 +137,8 @@ def _main(args: argparse.Namespace) -> int:
     filter that never started is one line naming what it waited for, exit code 1."""
     cfg = _config(args)
     report = fuse_bag(args.bag, args.out, cfg, inputs=args.inputs,
-                      gps_until_s=args.gps_until, recover=args.recover)
+                      gps_until_s=args.gps_until, recover=args.recover,
+                      tf_static=args.tf_static)
     for problem in report.get('bag_problems', []):
         print(f'lvnav fuse: damaged bag, skipped: {problem}', file=sys.stderr)
     if args.report:
@@ -155,8 +165,12 @@ def _first_fix_datum(bag: Any, topic: str) -> tuple[float, float, float] | None:
 
 def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
              inputs: Sequence[str] | None = None,
-             gps_until_s: float | None = None, recover: bool = False) -> dict[str, Any]:
+             gps_until_s: float | None = None, recover: bool = False,
+             tf_static: bool = True) -> dict[str, Any]:
     """Fuse ``bag_in`` into ``bag_out`` (module docstring); returns the statistics.
+
+    ``tf_static``: take the sensor mounts from the bag's ``/tf_static`` as ``ekf_node``
+    does (``TfStaticMounts``; the report's ``tf_static_mounts``, input -> frame, when any).
 
     ``recover``: read the readable part of a damaged bag (``bagio.BagReader``); the
     report's ``bag_problems`` lists what was skipped. Raises :class:`FusionError` when
@@ -181,7 +195,9 @@ def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
         t_first: float | None = None
         with _removed_on_damage(bag_out), bagio.BagWriter(bag_out) as out:
             writer = _EstimateWriter(out, cfg, datum)
-            records = _decoded(bag, present, cfg, datum, core, adapter_rejects)
+            mounts = TfStaticMounts(TfSettings.base_link_frame)
+            records = _decoded(bag, present, cfg, datum, core, adapter_rejects,
+                               mounts if tf_static and TF_STATIC_TOPIC in bag.topics else None)
             for meas, now in _stamp_ordered(records, core.window_s):
                 if t_first is None:
                     t_first = meas.stamp
@@ -195,9 +211,11 @@ def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
                 if est is not None and writer.write(core, est):
                     estimates.append(est)
             core.flush()
-    report = _report(core, estimates, fixes, withheld, adapter_rejects, gps_until_s)
+    report = fuse_report(core, estimates, fixes, withheld, adapter_rejects, gps_until_s)
     report['frame'] = core.frame
     report['waiting_for'] = core.waiting_for()
+    if mounts.used:
+        report['tf_static_mounts'] = dict(mounts.used)
     if bag.problems:
         report['bag_problems'] = list(bag.problems)
     return report
@@ -219,23 +237,33 @@ def _selected_topics(cfg: Any, inputs: Sequence[str] | None) -> dict[str, tuple[
 
 
 def _decoded(bag: Any, present: dict, cfg: Any, datum: Any, core: FusionCore,
-             adapter_rejects: dict[str, dict[str, int]]) -> Iterator[tuple[Any, float]]:
+             adapter_rejects: dict[str, dict[str, int]],
+             mounts: TfStaticMounts | None) -> Iterator[tuple[Any, float]]:
     """``(record, receive time s)`` of every input of every message, in bag order; a
     message an adapter rejects is counted (per kind and reason) in ``adapter_rejects``
-    and in the core's counts."""
-    for m in bag.messages(topics=list(present)):
+    and in the core's counts. With ``mounts``, the bag's ``/tf_static`` in bag order
+    feeds it (as the node's subscription) and the Imu inputs read with its mounts."""
+    topics = [*present, *([TF_STATIC_TOPIC] if mounts is not None else [])]
+    for m in bag.messages(topics=topics):
         msg = bag.deserialize(m.data, m.msgtype)
+        if m.topic == TF_STATIC_TOPIC:
+            for reason, _ in mounts.add(transforms_of(msg))[1]:
+                _count_rejection(core, adapter_rejects, TF_STATIC_INPUT, reason)
+            continue
         for kind in present[m.topic][1]:      # one topic, any number of inputs
             try:
-                yield to_measurement(kind, msg, cfg, datum), m.t_ns * 1e-9
+                read_cfg = cfg if mounts is None else mounts.config_for(
+                    sensors.INPUTS.get(kind), str(msg.header.frame_id), cfg)[0]
+                yield to_measurement(kind, msg, read_cfg, datum), m.t_ns * 1e-9
             except InputRejectedError as exc:
-                k = _KIND_OF.get(kind, kind)
-                c = adapter_rejects.setdefault(k, {})
-                c[exc.reason] = c.get(exc.reason, 0) + 1
-                counts = core.counts.setdefault(k, {'accepted': 0, 'rejected': 0})
-                counts['rejected'] += 1
-                key = f'rejected_{exc.reason}'
-                counts[key] = counts.get(key, 0) + 1
+                _count_rejection(core, adapter_rejects, _KIND_OF.get(kind, kind), exc.reason)
+
+
+def _count_rejection(core: FusionCore, adapter_rejects: dict[str, dict[str, int]],
+                     name: str, reason: str) -> None:
+    c = adapter_rejects.setdefault(name, {})
+    c[reason] = c.get(reason, 0) + 1
+    core.reject(name, reason)
 
 
 class _EstimateWriter:
@@ -311,89 +339,3 @@ def _stamp_ordered(records, window_s: float):
     while heap:
         _, _, m, t = heapq.heappop(heap)
         yield m, t
-
-
-def _track(estimates: Sequence[Estimate]) -> tuple[np.ndarray, np.ndarray]:
-    """Stamps and positions of the estimates in ``map`` (odom ones are not comparable
-    with fixes)."""
-    ests = [e for e in estimates if e.frame == 'map']
-    t = np.array([e.stamp for e in ests])
-    p = np.array([[e.get('px'), e.get('py')] for e in ests])
-    return t, p
-
-
-def _distance_to(t: np.ndarray, p: np.ndarray, pts: Sequence[tuple[float, np.ndarray]]
-                 ) -> np.ndarray:
-    if not len(t) or not pts:
-        return np.zeros(0)
-    ts = np.array([a for a, _ in pts])
-    zs = np.array([b for _, b in pts])
-    keep = (ts >= t[0]) & (ts <= t[-1])
-    ex = np.interp(ts[keep], t, p[:, 0])
-    ey = np.interp(ts[keep], t, p[:, 1])
-    return np.hypot(ex - zs[keep, 0], ey - zs[keep, 1])
-
-
-def _report(core: FusionCore, estimates: Sequence[Estimate], fixes, withheld,
-            adapter_rejects: Mapping[str, Any], gps_until_s: float | None) -> dict[str, Any]:
-    t, p = _track(estimates)
-    d_fix = _distance_to(t, p, fixes)
-    stats: dict[str, Any] = {}
-    for sensor in sorted({r.sensor for r in core.innovations}):
-        recs = [r for r in core.innovations if r.sensor == sensor]
-        nis = np.array([r.nis / r.dim for r in recs if np.isfinite(r.nis)])
-        acc = np.array([r.accepted for r in recs])
-        stats[sensor] = {
-            'updates': len(recs), 'accepted': int(acc.sum()), 'rejected_by_gate': int(
-                (~acc).sum()),
-            'mean_nis_per_dim': float(nis.mean()) if nis.size else None,
-            'median_test_ratio': float(np.median([r.test_ratio for r in recs])),
-            'rms_innovation': float(np.sqrt(np.mean(np.concatenate(
-                [r.innovation**2 for r in recs])))),
-        }
-    report: dict[str, Any] = {
-        'counts': core.summary(),
-        'adapter_rejections': dict(adapter_rejects),
-        'innovations': stats,
-        'estimates_written': len(estimates),
-        'duration_s': (float(estimates[-1].stamp - estimates[0].stamp) if estimates
-                       else 0.0),
-        'rms_distance_to_fixes_m': float(np.sqrt(np.mean(d_fix**2))) if d_fix.size else None,
-    }
-    if gps_until_s is not None:
-        d = _distance_to(t, p, withheld)
-        report['gps_withheld_after_s'] = gps_until_s
-        report['dead_reckoning_drift_at_end_m'] = float(d[-1]) if d.size else None
-        report['dead_reckoning_drift_max_m'] = float(d.max()) if d.size else None
-        if estimates and withheld:
-            report['dead_reckoning_seconds'] = float(withheld[-1][0] - withheld[0][0])
-            P = estimates[-1].P
-            report['final_sigma_position_m'] = float(math.sqrt(
-                P[State.PX, State.PX] + P[State.PY, State.PY]))
-            report['dead_reckoning_checkpoints'] = _checkpoints(estimates, withheld)
-    if estimates:
-        last = estimates[-1]
-        report['final_position_m'] = [last.get('px'), last.get('py')]
-    return report
-
-
-def _checkpoints(estimates: Sequence[Estimate], withheld, after_s=(30.0, 60.0, 120.0)
-                 ) -> list[dict[str, float]]:
-    """Distance of the estimate to the withheld fix ``after_s`` after the first withheld
-    one, and the estimate's own 1-sigma position radius there (sqrt of the trace)."""
-    ests = [e for e in estimates if e.frame == 'map']
-    if not ests:
-        return []
-    stamps = np.array([e.stamp for e in ests])
-    t0 = withheld[0][0]
-    out = []
-    for dt in after_s:
-        j = int(np.searchsorted([w[0] for w in withheld], t0 + dt))
-        if j >= len(withheld):
-            break
-        t, z = withheld[j]
-        e = ests[int(np.clip(np.searchsorted(stamps, t), 0, len(ests) - 1))]
-        out.append({'after_s': dt, 'distance_m': float(math.hypot(
-            e.get('px') - z[0], e.get('py') - z[1])), 'sigma_m': float(math.sqrt(
-                e.P[State.PX, State.PX] + e.P[State.PY, State.PY]))})
-    return out

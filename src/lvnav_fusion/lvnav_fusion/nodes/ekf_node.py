@@ -74,7 +74,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import ChainMap, deque
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -97,15 +97,19 @@ from lvnav_fusion.ros.adapters import (
     warm_up,
 )
 from lvnav_fusion.ros.input_merge import InputMerge
-from lvnav_fusion.ros.inputs import _prefix, topic_inputs
-from lvnav_fusion.ros.mounting import TF_MOUNT_KEY, Mount, StaticMounts
+from lvnav_fusion.ros.inputs import topic_inputs
+from lvnav_fusion.ros.mounting import TF_STATIC_INPUT, TfStaticMounts, transforms_of
 from lvnav_fusion.ros.tf import (
     FIX_TOPIC,
+    TF_STATIC_TOPIC,
     TF_TOPIC,
     FusionFrames,
     TfSettings,
     datum_of,
     has_absolute_position,
+    tf_message_class,
+    tf_qos,
+    tf_static_qos,
 )
 from lvnav_sim.config import ConfigError
 from lvnav_sim.ros.node_params import config_from_parameters, parameter_values
@@ -116,8 +120,6 @@ __all__ = ['EkfNode', 'main']
 _KIND_OF = {name: spec.kind for name, spec in sensors.INPUTS.items()}  # input -> kind
 _NODE_ONLY = ('input_reliability', 'input_merge_max_wait_s', 'input_flush_idle_s',
               'use_tf_static')
-_MOUNTED = ('imu_angular_velocity', 'imu_orientation')    # the readers that use a mount
-TF_STATIC_TOPIC = '/tf_static'
 # node parameters (s): default and allowed range, checked at start (ConfigError: exit 2)
 NODE_RANGES = {'input_merge_max_wait_s': (2.0, 0.01, 3600.0),
                'input_flush_idle_s': (0.5, 0.01, 60.0)}
@@ -140,30 +142,6 @@ def _msg_class(msgtype: str) -> Any:
     pkg, _, name = msgtype.split('/')
     module = __import__(f'{pkg}.msg', fromlist=[name])
     return getattr(module, name)
-
-
-def _tf_message_class(parameter: str = 'publish_tf') -> Any:
-    """``tf2_msgs.msg.TFMessage``; ConfigError (one line, exit 2) when it is missing."""
-    try:
-        from tf2_msgs.msg import TFMessage
-    except ImportError as exc:
-        raise ConfigError(f'{parameter}: tf2_msgs is not importable ({exc}); `make build` '
-                          f'builds it (ifaces/tf2_msgs), or set {parameter}:=false') from exc
-    return TFMessage
-
-
-def _tf_static_qos() -> QoSProfile:
-    """tf2_ros's static broadcaster QoS: reliable, transient local, depth 1."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def _tf_qos() -> QoSProfile:
-    """tf2_ros's publisher QoS for /tf: reliable, volatile, depth 100."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 
 
 class EkfNode(Node):
@@ -202,18 +180,17 @@ class EkfNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.tf_pub = self.fix_pub = None
         if self.frames.settings.publish_tf:
-            self.tf_pub = self.create_publisher(_tf_message_class(), TF_TOPIC, _tf_qos())
+            self.tf_pub = self.create_publisher(tf_message_class(), TF_TOPIC, tf_qos())
         if self.frames.settings.publish_filtered_gps:
             from sensor_msgs.msg import NavSatFix
 
             self.fix_pub = self.create_publisher(NavSatFix, FIX_TOPIC, 10)
         self.subs = []
-        self.static_mounts = StaticMounts()
-        self.mount_said: set[tuple[str, str]] = set()      # (input, frame) logged
+        self.mounts = TfStaticMounts(self.frames.settings.base_link_frame)
         if use_tf_static:
             self.subs.append(self.create_subscription(
-                _tf_message_class('use_tf_static'), TF_STATIC_TOPIC, self._on_tf_static,
-                _tf_static_qos()))
+                tf_message_class('use_tf_static'), TF_STATIC_TOPIC, self._on_tf_static,
+                tf_static_qos()))
         inputs = topic_inputs(self.cfg)
         warm_up([msgtype for msgtype, _ in inputs.values()])
         for topic, (msgtype, names) in inputs.items():
@@ -272,38 +249,20 @@ class EkfNode(Node):
     # -- mounts from /tf_static --------------------------------------------------------------
     def _on_tf_static(self, msg: Any) -> None:
         """Store the static transforms; refuse (count, log) the bad ones."""
-        stored = []
-        for tf in msg.transforms:
-            t, r = tf.transform.translation, tf.transform.rotation
-            parent, child = tf.header.frame_id, tf.child_frame_id
-            problem = self.static_mounts.add(parent, child, (t.x, t.y, t.z),
-                                             (r.x, r.y, r.z, r.w))
-            if problem:
-                self._count_rejection('tf_static', problem,
-                                      f'tf_static {parent} -> {child}: {problem}')
-            else:
-                stored.append(f'{parent} -> {child}')
+        stored, refused = self.mounts.add(transforms_of(msg))
+        for reason, text in refused:
+            self._count_rejection(TF_STATIC_INPUT, reason, text)
         if stored:
             self.get_logger().info(f'tf_static: stored {", ".join(stored)}')
 
     def _cfg_for(self, kind: str, msg: Any) -> Any:
-        """The configuration an input reads: with the mount from /tf_static over the
-        ``mount_*_deg`` parameters when the message's frame is below ``base_link``."""
+        """The configuration an input reads (``TfStaticMounts.config_for``: the mount
+        from /tf_static over the ``mount_*_deg`` parameters, said once)."""
         spec = sensors.INPUTS.get(kind)
-        if spec is None or spec.reader not in _MOUNTED or not self.static_mounts.parent_of:
-            return self.cfg
-        frame = str(msg.header.frame_id)
-        mount = self.static_mounts.mount_of(self.frames.settings.base_link_frame, frame)
-        if mount is None:
-            return self.cfg
-        name = _prefix(spec)
-        if (name, frame) not in self.mount_said:
-            self.mount_said.add((name, frame))
-            params = Mount.from_config(self.cfg, name)
-            self.get_logger().info(
-                f'{name}: mount of {frame!r} from /tf_static (q = {mount.q}); it wins over '
-                f'fusion.{name}.mount_*_deg (q = {params.q})')
-        return ChainMap({TF_MOUNT_KEY.format(name=name): mount}, self.cfg)
+        cfg, note = self.mounts.config_for(spec, str(msg.header.frame_id), self.cfg)
+        if note:
+            self.get_logger().info(note)
+        return cfg
 
     def _ahead(self, stamp: float) -> bool:
         """Far ahead of the data clock: of the filter's newest stamp and of every stamp

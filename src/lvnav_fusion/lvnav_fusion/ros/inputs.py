@@ -49,6 +49,7 @@ from lvnav_fusion import sensors
 from lvnav_fusion.errors import InputRejectedError
 from lvnav_fusion.estimator.records import Measurement
 from lvnav_fusion.ros.mounting import Mount
+from lvnav_fusion.ros.mounting import input_prefix as _prefix
 from lvnav_fusion.sensors.base import Input
 from lvnav_sim.frames import enu_from_geodetic, heading_from_quaternion
 from lvnav_sim.ros.adapters import COVARIANCE_PROBLEMS, covariance_problem
@@ -166,12 +167,6 @@ def _imu_angular_velocity(spec: Input, msg: Any, cfg: Mapping[str, Any],
     rate = float(base['xyz'.index(axis[-1])]) * (-1.0 if axis[0] == '-' else 1.0)
     _finite(spec.name, rate)
     return rate, None
-
-
-def _prefix(spec: Input) -> str:
-    """The configuration prefix of an input's per-input keys (``fusion.gyro.topic`` ->
-    ``gyro``: ``fusion.gyro.mount_*``, ``fusion.gyro.delay_s``)."""
-    return spec.topic_key.split('.')[1]
 
 
 def _joint_position(spec: Input, msg: Any, cfg: Mapping[str, Any],

@@ -17,8 +17,12 @@ its orientation gives a yaw 90 degrees off (and its rate about z is the roll rat
 When ``/tf_static`` publishes a chain ``base_link -> ... -> <frame>`` for the
 ``header.frame_id`` of an input's message, that rotation (the chain composed,
 :class:`StaticMounts`) is the mount and wins over the parameters (as robot_localization,
-which uses only the TF tree): ``ekf_node`` hands it to :meth:`Mount.from_config` under
-the key ``fusion.<input>.mount`` (:data:`TF_MOUNT_KEY`). A static transform with a
+which uses only the TF tree); the parameters are the fallback (no ``/tf_static``, a frame
+not below ``base_link``, or messages before the transform arrived). One rule for
+``ekf_node`` (``/tf_static`` subscribed) and ``lvnav fuse`` (the bag's ``/tf_static``, in
+bag order): :class:`TfStaticMounts`, which hands the mount to :meth:`Mount.from_config`
+under the key ``fusion.<input>.mount`` (:data:`TF_MOUNT_KEY`); :func:`transforms_of`
+turns a ``tf2_msgs/TFMessage`` (rclpy's or rosbags') into plain values. A static transform with a
 quaternion whose squared norm is more than 0.01 from 1 (tf2's own test), a NaN or inf,
 an empty frame name or a frame that is its own parent is refused with a reason
 (:func:`static_transform_problem`).
@@ -30,6 +34,7 @@ Degrees only in the configuration; the functions take radians and unit quaternio
 from __future__ import annotations
 
 import math
+from collections import ChainMap
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -37,13 +42,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['TF_MOUNT_KEY', 'Mount', 'StaticMounts', 'quaternion_multiply',
-           'static_transform_problem']
+__all__ = ['MOUNTED_READERS', 'TF_MOUNT_KEY', 'TF_STATIC_INPUT', 'Mount', 'StaticMounts',
+           'TfStaticMounts', 'input_prefix', 'quaternion_multiply',
+           'static_transform_problem', 'transforms_of']
 
 Quaternion = tuple[float, float, float, float]
 _IDENTITY: Quaternion = (0.0, 0.0, 0.0, 1.0)
 TF_MOUNT_KEY = 'fusion.{name}.mount'      # a Mount from /tf_static, over the parameters
 _MAX_CHAIN = 64                          # frames between base_link and a sensor, at most
+#: The input readers (``ros/inputs.py``) that rotate by a mount (``sensor_msgs/Imu``).
+MOUNTED_READERS = ('imu_angular_velocity', 'imu_orientation')
+TF_STATIC_INPUT = 'tf_static'            # the input name refused transforms are counted under
+Transform = tuple[str, str, tuple[float, float, float], Quaternion]  # parent, child, t, q
 
 
 def quaternion_multiply(a: Quaternion, b: Quaternion) -> Quaternion:
@@ -185,3 +195,66 @@ class StaticMounts:
             frame, q_link = link
             q = quaternion_multiply(q_link, q)
         return None if seen == 0 else Mount(q)
+
+
+def input_prefix(spec: Any) -> str:
+    """The configuration prefix of an input's per-input keys (an ``Input`` whose
+    ``topic_key`` is ``fusion.gyro.topic`` -> ``gyro``: ``fusion.gyro.mount_*``,
+    ``fusion.gyro.delay_s``)."""
+    return spec.topic_key.split('.')[1]
+
+
+def transforms_of(msg: Any) -> list[Transform]:
+    """The transforms of a ``tf2_msgs/TFMessage`` (an rclpy or a rosbags message: the
+    same fields) as plain values ``(parent, child, translation, q)``."""
+    out: list[Transform] = []
+    for tf in msg.transforms:
+        t, r = tf.transform.translation, tf.transform.rotation
+        out.append((str(tf.header.frame_id), str(tf.child_frame_id),
+                    (float(t.x), float(t.y), float(t.z)),
+                    (float(r.x), float(r.y), float(r.z), float(r.w))))
+    return out
+
+
+class TfStaticMounts:
+    """The mounts ``/tf_static`` gives the ``Imu`` inputs, by one rule for ``ekf_node``
+    and ``lvnav fuse`` (module docstring): the static tree (:class:`StaticMounts`) of
+    the transforms seen so far, and the configuration an input's message is read with."""
+
+    def __init__(self, base_frame: str = 'base_link') -> None:
+        self.tree = StaticMounts()
+        self.base_frame = base_frame
+        self.used: dict[str, str] = {}          # input prefix -> frame its mount came from
+        self._said: set[tuple[str, str]] = set()
+
+    def add(self, transforms: list[Transform]) -> tuple[list[str], list[tuple[str, str]]]:
+        """Store transforms; ``(stored 'parent -> child', refused (reason, text))``."""
+        stored: list[str] = []
+        refused: list[tuple[str, str]] = []
+        for parent, child, translation, q in transforms:
+            problem = self.tree.add(parent, child, translation, q)
+            if problem:
+                refused.append((problem, f'tf_static {parent} -> {child}: {problem}'))
+            else:
+                stored.append(f'{parent} -> {child}')
+        return stored, refused
+
+    def config_for(self, spec: Any, frame: str, cfg: Mapping[str, Any]
+                   ) -> tuple[Mapping[str, Any], str | None]:
+        """The configuration input ``spec`` (a ``sensors.base.Input``) reads a message of
+        ``frame`` with: ``cfg`` with the static tree's mount over the ``mount_*_deg``
+        parameters when ``frame`` is below the base frame, else ``cfg``; and, the first
+        time an input and frame take a mount from the tree, a line saying which."""
+        if spec is None or spec.reader not in MOUNTED_READERS or not self.tree.parent_of:
+            return cfg, None
+        mount = self.tree.mount_of(self.base_frame, frame)
+        if mount is None:
+            return cfg, None
+        name = input_prefix(spec)
+        note = None
+        if (name, frame) not in self._said:
+            self._said.add((name, frame))
+            self.used[name] = frame
+            note = (f'{name}: mount of {frame!r} from /tf_static (q = {mount.q}); it wins '
+                    f'over fusion.{name}.mount_*_deg (q = {Mount.from_config(cfg, name).q})')
+        return ChainMap({TF_MOUNT_KEY.format(name=name): mount}, cfg), note

@@ -22,6 +22,10 @@ them to the bag), no rclpy:
   ``COVARIANCE_TYPE_KNOWN``, status ``STATUS_FIX``, service GPS, ``frame_id`` the
   ``base_link`` frame.
 
+``/tf_static`` (read for the sensor mounts, :mod:`lvnav_fusion.ros.mounting`): its topic,
+and the QoS tf2_ros uses on both topics (:func:`tf_static_qos`, :func:`tf_qos`: rclpy is
+imported only by these and :func:`tf_message_class`, which the node calls).
+
 The CDR bytes are encoded directly (a few microseconds; rosbags' serializer takes ~110 us
 for a TFMessage); the tests compare them with rosbags' serializer.
 """
@@ -39,10 +43,12 @@ from lvnav_fusion.estimator.odom_frame import OdomFrame, Pose2, map_to_odom
 from lvnav_sim.config import ConfigError
 from lvnav_sim.frames import geodetic_from_enu, heading_to_yaw, yaw_to_heading
 
-__all__ = ['FIX_TOPIC', 'TF_TOPIC', 'FusionFrames', 'TfSettings', 'has_absolute_position',
-           'navsat_fix_cdr', 'tf_message_cdr']
+__all__ = ['FIX_TOPIC', 'TF_STATIC_TOPIC', 'TF_TOPIC', 'FusionFrames', 'TfSettings',
+           'has_absolute_position', 'navsat_fix_cdr', 'tf_message_cdr', 'tf_message_class',
+           'tf_qos', 'tf_static_qos']
 
 TF_TOPIC = '/tf'
+TF_STATIC_TOPIC = '/tf_static'
 FIX_TOPIC = '/lvnav/fusion/fix'
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 FIX_TYPE = 'sensor_msgs/msg/NavSatFix'
@@ -50,6 +56,34 @@ NOT_ESTIMATED_M2 = 1.0e6           # variance of what the planar filter does not
 _COVARIANCE_TYPE_KNOWN = 3
 _STATUS_FIX = 0
 _SERVICE_GPS = 1
+
+
+def tf_message_class(parameter: str = 'publish_tf') -> Any:
+    """``tf2_msgs.msg.TFMessage``; ConfigError (one line, exit 2) when it is missing."""
+    try:
+        from tf2_msgs.msg import TFMessage
+    except ImportError as exc:
+        raise ConfigError(f'{parameter}: tf2_msgs is not importable ({exc}); `make build` '
+                          f'builds it (ifaces/tf2_msgs), or set {parameter}:=false') from exc
+    return TFMessage
+
+
+def tf_static_qos() -> Any:
+    """tf2_ros's static broadcaster QoS: reliable, transient local, depth 1."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def tf_qos() -> Any:
+    """tf2_ros's publisher QoS for /tf: reliable, volatile, depth 100."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 @dataclass(frozen=True)
