@@ -56,6 +56,9 @@ a period away); with one, the inputs are applied in stamp order. A kind silent f
 than ``input_merge_max_wait_s`` (sim) seconds (a GPS outage) stops holding the others
 back, and the inputs are flushed after ``input_flush_idle_s`` wall seconds without input.
 What is still late goes to the filter's own reorder window (``filter.reorder_window_s``).
+An input with ``fusion.<input>.max_lag_s`` (the map-matched pose, computed from this
+node's own output) waits in the merge but holds nothing back, and is fused at its stamp
+up to that long late (the core rewinds and replays).
 The node spins rclpy's ``EventsExecutor`` where rclpy has it (``node_runner.run_node``).
 
 Parameters: every configuration key by its dotted name, ``preset``, ``config_file``
@@ -243,7 +246,8 @@ class EkfNode(Node):
         if self._ahead(meas.stamp):     # far ahead of the data clock: the core decides
             self._apply_now(name, meas, now, start)     # now (future, or a jump confirmed)
             return
-        self.merge.add(name, meas.stamp, (name, meas, start))
+        self.merge.add(name, meas.stamp, (name, meas, start),
+                       holds=meas.kind not in self.core.lag_s)   # lagging: holds nothing
         self._drain(self.merge.horizon(), now)
 
     # -- mounts from /tf_static --------------------------------------------------------------

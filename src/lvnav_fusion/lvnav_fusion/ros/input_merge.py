@@ -62,9 +62,13 @@ class InputMerge:
         """``stamp`` is more than ``jump_s`` past every stamp heard (waiting or applied)."""
         return stamp > max(self.latest_by_kind.values(), default=-math.inf) + jump_s
 
-    def add(self, kind: str, stamp: float, item: Any) -> None:
-        """Let ``item`` (a record of input ``kind`` stamped ``stamp``, s) wait."""
-        self._note_stamp(kind, stamp)
+    def add(self, kind: str, stamp: float, item: Any, holds: bool = True) -> None:
+        """Let ``item`` (a record of input ``kind`` stamped ``stamp``, s) wait.
+        ``holds=False``: a lagging input (the map-matched pose, computed from the filter's
+        own output): it waits in stamp order but never holds the others back (were it
+        to, the filter would wait for a pose that needs the filter's next output)."""
+        if holds:
+            self._note_stamp(kind, stamp)
         heapq.heappush(self._heap, (stamp, next(self._seq), item))
 
     def _note_stamp(self, kind: str, stamp: float) -> None:
