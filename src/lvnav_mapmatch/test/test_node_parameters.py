@@ -11,7 +11,8 @@ from lvnav_mapmatch.ros.input_gate import GateParams
 
 YAML = Path(__file__).resolve().parents[1] / 'lvnav_mapmatch' / 'config' / 'mapmatch.yaml'
 NODE_ONLY = {'map_file', 'datum_lat_deg', 'datum_lon_deg', 'max_segment_length_m', 'frame_id',
-             'marker_radius_m', 'marker_period_s', 'queue_depth'}
+             'marker_radius_m', 'marker_period_s', 'queue_depth', 'match_period_s',
+             'min_confidence'}
 
 
 def test_the_parameter_file_matches_the_matcher_defaults():

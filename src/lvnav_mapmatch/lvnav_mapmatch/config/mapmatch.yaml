@@ -12,6 +12,8 @@ mapmatch_node:
     marker_radius_m: 150.0        # roads drawn within this radius of the vehicle, m
     marker_period_s: 0.5          # markers at most this often (message time), s
     queue_depth: 1000             # odometry subscription keep-last depth (bursts up to this are kept)
+    match_period_s: 0.0           # skip estimates less than this after the last one taken (data s; 0: none)
+    min_confidence: .nan          # publish a locked match only at this confidence (NaN: lock_confidence)
     psi_x: 0.2                    # Eq. 4.1 weight of the East error, 1/m (5 m costs 1)
     psi_y: 0.2                    # Eq. 4.1 weight of the North error, 1/m
     psi_xy: 0.0                   # Eq. 4.1 cross term psi_xy^2 eps_x eps_y, 1/m

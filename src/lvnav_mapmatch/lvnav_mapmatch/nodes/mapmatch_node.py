@@ -1,8 +1,12 @@
 """``ros2 run lvnav_mapmatch mapmatch_node``: the Section 4.4 matcher on ROS topics.
 
 Subscribes ``/lvnav/fusion/odometry`` (``nav_msgs/Odometry``, frame ``map``); publishes,
-once locked, ``/lvnav/mapmatch/pose`` (``geometry_msgs/PoseWithCovarianceStamped``:
-tight across the road, loose along it), with each pose ``/lvnav/mapmatch/way``
+once locked and confident (the match's confidence at least ``min_confidence``, by default
+the lock's ``lock_confidence``: Section 4.2.3, a wrong road ruins the calibration, so a
+locked match whose rivals have gained is withheld, counted ``withheld_low_confidence``),
+``/lvnav/mapmatch/pose`` (``geometry_msgs/PoseWithCovarianceStamped``:
+tight across the road, loose along it: the aid ``ekf_node`` fuses), with each pose
+``/lvnav/mapmatch/way``
 (``std_msgs/String``, JSON ``{"stamp_s", "way_id", "name", "confidence"}``: the matched
 road's OSM way id and name, for other stacks), ``/lvnav/mapmatch/markers`` (roads near
 the vehicle, live candidates, the match) and ``/diagnostics`` (accepted / rejected counts
@@ -12,7 +16,10 @@ Parameters: ``map_file`` (OSM XML, GeoJSON or osmnx GraphML),
 ``datum_lat_deg``/``datum_lon_deg`` (the ENU origin of frame ``map``; NaN = the map's
 centre, which must then equal the fusion's datum), ``max_segment_length_m``,
 ``frame_id``, ``marker_radius_m``, ``marker_period_s``, ``queue_depth`` (the
-subscription's keep-last depth: a burst that fits is not lost), every
+subscription's keep-last depth: a burst that fits is not lost), ``match_period_s`` (data
+seconds: an estimate less than this after the last one taken is skipped, counted
+``skipped``; ``ekf_node`` publishes after every input, 20-30 per second of data, more
+than a matcher at 10x real time keeps up with; 0: every one), ``min_confidence``, every
 :class:`~lvnav_mapmatch.matcher.MatcherParams` field and every
 :class:`~lvnav_mapmatch.ros.input_gate.GateParams` field under its own name (``lam`` is
 lambda of Eq. 4.11-4.13).
@@ -75,6 +82,8 @@ class MapMatchNode(Node):
         self.declare_parameter('marker_radius_m', 150.0)
         self.declare_parameter('marker_period_s', 0.5)
         self.declare_parameter('queue_depth', 1000)
+        self.declare_parameter('match_period_s', 0.0)
+        self.declare_parameter('min_confidence', math.nan)   # NaN: lock_confidence
         for params in (MatcherParams(), GateParams()):
             for f in fields(params):
                 self.declare_parameter(f.name, getattr(params, f.name))
@@ -91,7 +100,17 @@ class MapMatchNode(Node):
         self.matcher: CostMatcher | None = None
         self.names: dict[int, str] = {}
         self.gate = InputGate(_dataclass_from_parameters(self, GateParams))
+        self.match_period_s = _seconds(self, 'match_period_s')
+        self.taken_t = -math.inf           # stamp of the last estimate taken (s)
+        self.skipped = 0
+        self.withheld = 0
         self._load()
+        conf = float(self.get_parameter('min_confidence').value)
+        if math.isnan(conf):
+            conf = _dataclass_from_parameters(self, MatcherParams).lock_confidence
+        if not 0.0 <= conf <= 1.0:
+            raise MatchInputError(f'parameter min_confidence must be in [0, 1], got {conf}')
+        self.min_confidence = conf
         depth = int(self.get_parameter('queue_depth').value)
         if depth < 1:
             raise MatchInputError(f'parameter queue_depth must be >= 1, got {depth}')
@@ -152,6 +171,10 @@ class MapMatchNode(Node):
         if self.matcher is None:
             self._reject('no_map', self.map_error)
             return
+        t = stamp_seconds(msg.header.stamp)
+        if self.taken_t <= t < self.taken_t + self.match_period_s:
+            self.skipped += 1               # thinned out, not a rejection
+            return
         try:
             est = estimate_from_odometry(msg, self.frame_id)
         except OdometryRejected as exc:
@@ -170,9 +193,12 @@ class MapMatchNode(Node):
             self._reject('matcher_input', str(exc))
             return
         self.gate.commit(est, verdict.restart)
+        self.taken_t = t
         self.accepted += 1
         self.last = match
-        if match.locked:
+        if match.locked and match.confidence < self.min_confidence:
+            self.withheld += 1
+        elif match.locked:
             out = PoseWithCovarianceStamped()
             out.header.stamp = msg.header.stamp
             out.header.frame_id = self.frame_id
@@ -183,7 +209,6 @@ class MapMatchNode(Node):
                 'stamp_s': stamp_seconds(msg.header.stamp), 'way_id': match.way_id,
                 'name': self.names.get(match.way_id, ''),
                 'confidence': round(float(match.confidence), 4)})))
-        t = stamp_seconds(msg.header.stamp)
         if t - self.last_marker_t >= float(self.get_parameter('marker_period_s').value) or \
                 t < self.last_marker_t:
             self.last_marker_t = t
@@ -244,6 +269,7 @@ class MapMatchNode(Node):
             st.message += '; rejected ' + ', '.join(f'{n} {k}' for k, n in sorted(new.items()))
         kv = {'accepted': self.accepted, 'rejected': sum(self.rejected.values()),
               'dropped': self.gaps.lost, 'published_poses': self.published,
+              'skipped': self.skipped, 'withheld_low_confidence': self.withheld,
               'restarts': self.gate.n_restarts}
         kv.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
         if self.last is not None:
@@ -260,6 +286,18 @@ class MapMatchNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
         self.diag_pub.publish(arr)
+
+
+def _seconds(node: Node, name: str) -> float:
+    """A non-negative number of seconds from parameter ``name`` (else MatchInputError)."""
+    raw = node.get_parameter(name).value
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        raise MatchInputError(f'parameter {name} must be a number, got {raw!r}') from None
+    if not value >= 0.0:
+        raise MatchInputError(f'parameter {name} must be >= 0 s, got {raw!r}')
+    return value
 
 
 def _dataclass_from_parameters(node: Node, cls):
