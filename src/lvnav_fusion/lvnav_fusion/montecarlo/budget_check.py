@@ -85,6 +85,7 @@ from lvnav_fusion.montecarlo.odometer import fine_encoder, model_quantized_count
 from lvnav_fusion.montecarlo.run import (
     MonteCarloError,
     ekf_states,
+    ekf_states_batch,
     simulate_seed,
     true_states,
 )
@@ -102,6 +103,7 @@ __all__ = [
     'compare',
     'default_times',
     'ekf_run',
+    'ekf_runs',
     'fine_encoder',
     'linearized_run',
     'model_quantized_counts',
@@ -122,6 +124,8 @@ ODOMETERS = ('model', 'counted', 'unquantized')
 QUANTIZATION_GROUP = 'odometer quantization noise'
 #: How the EKF starts: its own start-up, or at the nominal state as the budget assumes.
 EKF_STARTS = ('fix', 'nominal')
+#: Runs of one task (one batch of the vectorized EKF) at most.
+BATCH_RUNS = 100
 
 
 def chi2_interval(runs: int, false_alarm: float = FALSE_ALARM) -> tuple[float, float]:
@@ -144,16 +148,9 @@ def _errors(plan: Plan, estimates: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return display(errors, plan.outputs, dict(zip(plan.outputs, plan.scale, strict=True)))
 
 
-def ekf_run(plan: Plan, chunk, start: str = 'fix', fine: int = 1) -> np.ndarray:
-    """The EKF (``FusionCore``) on one simulated run: its state (E x m) after every
-    record stamped at or before each evaluation time (:func:`.run.ekf_states`).
-
-    ``start='fix'``: the EKF's own start-up (first fix, heading from the course between
-    fixes ``fusion.init_distance_m`` apart, speed from the last odometer interval), as a
-    user runs it. ``start='nominal'``: started at t = 0 at the nominal (= true) state with
-    the filter's ``P_f(0)``, the budget's assumption (``x_hat_f(0) = 0``). ``fine``: the
-    chunk's odometer counts are those of :func:`fine_encoder` with ``fine`` counts a pulse.
-    """
+def _ekf_setup(plan: Plan, start: str, fine: int) -> tuple[Any, tuple | None]:
+    """The EKF's configuration (the fine encoder's with ``fine`` counts a pulse) and
+    start (``start='nominal'``: the nominal state at the first step) of :func:`ekf_run`."""
     if start not in EKF_STARTS:
         raise MonteCarloError(f'unknown EKF start {start!r}; known: {", ".join(EKF_STARTS)}')
     cfg = plan.cfg
@@ -167,10 +164,38 @@ def ekf_run(plan: Plan, chunk, start: str = 'fix', fine: int = 1) -> np.ndarray:
                                   ': phase')
         cfg = cfg.replace(**over)
     begin = (plan.times[0], plan.xbar[0].copy()) if start == 'nominal' else None
-    out = ekf_states(cfg, chunk, plan.times[plan.eval_steps], start=begin)
+    return cfg, begin
+
+
+def _per_pulse(plan: Plan, states: np.ndarray, fine: int) -> np.ndarray:
+    """The fine encoder's scale-factor estimate (m per count) back in m per pulse."""
     if fine != 1 and 'odo_sf_bias' in plan.names:
-        out[:, plan.names.index('odo_sf_bias')] *= fine      # m per count -> m per pulse
-    return out
+        states[..., plan.names.index('odo_sf_bias')] *= fine
+    return states
+
+
+def ekf_run(plan: Plan, chunk, start: str = 'fix', fine: int = 1) -> np.ndarray:
+    """The EKF (``FusionCore``) on one simulated run: its state (E x m) after every
+    record stamped at or before each evaluation time (:func:`.run.ekf_states`).
+
+    ``start='fix'``: the EKF's own start-up (first fix, heading from the course between
+    fixes ``fusion.init_distance_m`` apart, speed from the last odometer interval), as a
+    user runs it. ``start='nominal'``: started at t = 0 at the nominal (= true) state with
+    the filter's ``P_f(0)``, the budget's assumption (``x_hat_f(0) = 0``). ``fine``: the
+    chunk's odometer counts are those of :func:`fine_encoder` with ``fine`` counts a pulse.
+    """
+    cfg, begin = _ekf_setup(plan, start, fine)
+    return _per_pulse(plan, ekf_states(cfg, chunk, plan.times[plan.eval_steps], start=begin),
+                      fine)
+
+
+def ekf_runs(plan: Plan, chunks: Sequence[Any], start: str = 'fix',
+             fine: int = 1) -> np.ndarray:
+    """:func:`ekf_run` of every chunk (R x E x m), the EKF vectorized over the runs
+    (:func:`.run.ekf_states_batch`: the same numbers)."""
+    cfg, begin = _ekf_setup(plan, start, fine)
+    return _per_pulse(plan, ekf_states_batch(cfg, chunks, plan.times[plan.eval_steps],
+                                             start=begin), fine)
 
 
 def _simulate(plan: Plan, seed: int):
@@ -189,34 +214,37 @@ def _plan_cached(preset: str, overrides: Mapping[str, Any], at: Sequence[float])
 
 
 
-def _seed_errors(plan: Plan, seed: int, filters: Sequence[str], ekf_start: str,
-                 odometer: str) -> dict[str, np.ndarray]:
-    """One run of ``seed`` through each filter: errors (E x s, display units)."""
-    chunk = _simulate(plan, seed)
-    ekf_chunk, fine = chunk, 1
-    if odometer == 'model' and chunk.odometer is not None:
-        counts = model_quantized_counts(plan.cfg, chunk, seed)
-        chunk = with_counts(chunk, counts)
+def _seed_errors(plan: Plan, seeds: Sequence[int], filters: Sequence[str], ekf_start: str,
+                 odometer: str) -> dict[str, list[np.ndarray]]:
+    """The runs of ``seeds`` through each filter: errors (E x s, display units) per seed;
+    the EKF of all of them at once (:func:`ekf_runs`)."""
+    out: dict[str, list[np.ndarray]] = {f: [] for f in filters}
+    ekf_chunks, truths, fine = [], [], 1
+    for seed in seeds:
+        chunk = _simulate(plan, seed)
+        ekf_chunk = chunk
+        if odometer == 'model' and chunk.odometer is not None:
+            counts = model_quantized_counts(plan.cfg, chunk, seed)
+            chunk = with_counts(chunk, counts)
+            if 'ekf' in filters:
+                fine = fine_encoder(plan.cfg)[0]
+                ekf_chunk = with_counts(chunk, np.round(counts * fine).astype(np.int64))
+        truth = true_states(plan.names, chunk, plan.times[plan.eval_steps])
+        if 'linearized' in filters:
+            out['linearized'].append(_errors(plan, linearized_run(plan, chunk, odometer), truth))
         if 'ekf' in filters:
-            fine = fine_encoder(plan.cfg)[0]
-            ekf_chunk = with_counts(chunk, np.round(counts * fine).astype(np.int64))
-    truth = true_states(plan.names, chunk, plan.times[plan.eval_steps])
-    out = {}
-    if 'linearized' in filters:
-        out['linearized'] = _errors(plan, linearized_run(plan, chunk, odometer), truth)
+            ekf_chunks.append(ekf_chunk)
+            truths.append(truth)
     if 'ekf' in filters:
-        out['ekf'] = _errors(plan, ekf_run(plan, ekf_chunk, ekf_start, fine), truth)
+        states = ekf_runs(plan, ekf_chunks, ekf_start, fine)
+        out['ekf'] = [_errors(plan, x, truth) for x, truth in zip(states, truths, strict=True)]
     return out
 
 
 def _task(args: tuple) -> dict[str, list]:
     preset, overrides, at, seeds, filters, ekf_start, odometer = args
     plan = _plan_cached(preset, overrides, at)
-    out: dict[str, list] = {f: [] for f in filters}
-    for seed in seeds:
-        for f, errors in _seed_errors(plan, seed, filters, ekf_start, odometer).items():
-            out[f].append(errors)
-    return out
+    return _seed_errors(plan, seeds, filters, ekf_start, odometer)
 
 
 def run_seeds(preset: str, seeds: Sequence[int], at: Sequence[float],
@@ -239,7 +267,9 @@ def run_seeds(preset: str, seeds: Sequence[int], at: Sequence[float],
                               'only (the EKF reads counted pulses)')
     _plan_cached(preset, overrides, at)            # validate here, before any worker
     seeds = [int(s) for s in seeds]
-    n_chunks = max(1, min(len(seeds), 4 * processes))
+    # one batch of runs per process (the EKF is vectorized over a task's runs), at most
+    # BATCH_RUNS a task (memory: a task holds its runs' simulations)
+    n_chunks = max(1, min(len(seeds), max(processes, -(-len(seeds) // BATCH_RUNS))))
     parts = [seeds[i::n_chunks] for i in range(n_chunks)]
     tasks = [(preset, overrides, tuple(at), part, tuple(filters), ekf_start, odometer)
              for part in parts if part]

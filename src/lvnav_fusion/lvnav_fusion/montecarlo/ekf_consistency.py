@@ -31,11 +31,12 @@ import numpy as np
 
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_fusion.estimator.fusion import FusionCore, records_from_simulation
+from lvnav_fusion.montecarlo.batch_fusion import BatchFusion, sim_streams
 from lvnav_fusion.montecarlo.errors import track_errors
 from lvnav_fusion.montecarlo.run import simulate_seed
 from lvnav_sim.frames import wrap_angle
 
-__all__ = ['RunResult', 'accuracy', 'consistency', 'matched_overrides', 'run_once']
+__all__ = ['RunResult', 'accuracy', 'consistency', 'matched_overrides', 'run_batch', 'run_once']
 
 
 def matched_overrides() -> dict[str, Any]:
@@ -80,11 +81,6 @@ class RunResult:
 _KINEMATIC = ('px', 'py', 'V', 'theta', 'gyro_bias', 'odo_sf_bias')
 
 
-def _truth_at(stream_t: np.ndarray, values: np.ndarray, t: float) -> float:
-    i = int(np.searchsorted(stream_t, t + 1e-9, side='right') - 1)
-    return float(values[max(i, 0)])
-
-
 def _nees_rows(model: FilterModel) -> tuple[np.ndarray, tuple[str, ...]]:
     """``J`` (dof x n): the combinations of the state the truth defines, and their names."""
     idx = model.index
@@ -105,44 +101,74 @@ def _nees_rows(model: FilterModel) -> tuple[np.ndarray, tuple[str, ...]]:
     return np.array(rows), tuple(names)
 
 
-def _true_vector(chunk, components: Sequence[str], t: float) -> np.ndarray:
-    """The true value of each NEES component at ``t`` (trajectory, error streams)."""
+def _true_matrix(chunk, components: Sequence[str], t: np.ndarray) -> np.ndarray:
+    """The true value of each NEES component (columns) at the times ``t`` (rows):
+    trajectory at the sample at ``t``, error streams at their last sample up to ``t``."""
     truth, ev = chunk.truth, chunk.errors.values
-    k = int(np.searchsorted(truth.t, t - 1e-9))
+    k = np.searchsorted(truth.t, t - 1e-9)
     streams = {'gyro_bias': 'gyro.bias_rad_s',
                'odo_sf_bias': 'odometer.scale_factor_bias_m_per_pulse',
                'gps_bias_east': 'gps.bias_east_m', 'gps_bias_north': 'gps.bias_north_m'}
-    kinematic = {'px': truth.x[k], 'py': truth.y[k], 'V': truth.speed[k],
-                 'theta': truth.heading[k]}
-    return np.array([kinematic[c] if c in kinematic
-                     else _truth_at(chunk.errors.t, ev[streams[c]], t) for c in components])
+    kinematic = {'px': truth.x, 'py': truth.y, 'V': truth.speed, 'theta': truth.heading}
+    i = np.maximum(np.searchsorted(chunk.errors.t, t + 1e-9, side='right') - 1, 0)
+    cols = [np.asarray(kinematic[c])[k] if c in kinematic else np.asarray(ev[streams[c]])[i]
+            for c in components]
+    return np.stack(cols, axis=1) if cols else np.zeros((len(t), 0))
 
 
-class _Evaluation:
-    """The per-time figures of one run (NEES, squared errors, track errors)."""
+def _quadratic(e: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """``e_k^T C_k^-1 e_k`` for every row ``k``."""
+    if not len(e):
+        return np.zeros(0)
+    return np.einsum('ki,ki->k', e, np.linalg.solve(C, e[..., None])[..., 0])
 
-    def __init__(self, chunk, J: np.ndarray, components: tuple[str, ...]) -> None:
-        self.chunk, self.J, self.components = chunk, J, components
-        self.keep = [i for i, c in enumerate(components) if c not in ('V', 'odo_sf_bias')]
-        self.times, self.nees, self.z2, self.nees_sub = [], [], [], []
-        self.cross, self.along, self.cross_sigma = [], [], []
 
-    def __call__(self, est) -> None:
-        J, t = self.J, est.stamp
-        true = _true_vector(self.chunk, self.components, t)
-        e = J @ est.x - true
-        e[3] = wrap_angle(float(e[3]))
-        C = J @ est.P @ J.T
-        self.times.append(t)
-        self.nees.append(float(e @ np.linalg.solve(C, e)))
-        self.z2.append(e**2 / np.diag(C))
-        es_, Cs = e[self.keep], C[np.ix_(self.keep, self.keep)]
-        self.nees_sub.append(float(es_ @ np.linalg.solve(Cs, es_)))
-        cross, along = track_errors(e[0], e[1], true[3])
-        normal = np.array([math.cos(true[3]), -math.sin(true[3])])
-        self.cross.append(cross)
-        self.along.append(along)
-        self.cross_sigma.append(math.sqrt(normal @ C[:2, :2] @ normal))
+def _result(chunk, model: FilterModel, t: np.ndarray, X: np.ndarray, P: np.ndarray,
+            nis: dict[str, tuple[np.ndarray, np.ndarray]], counts: dict[str, Any]) -> RunResult:
+    """One run's figures from its estimates ``X`` (K x n), ``P`` (K x n x n) at the
+    evaluation times ``t``: NEES over the quantities the truth defines (``J x`` against
+    the truth, heading wrapped), squared errors over their own variances, NEES without
+    ``V`` and ``odo_sf_bias``, cross/along-track errors and the cross-track sigma about
+    the true heading (:mod:`lvnav_fusion.montecarlo.errors`)."""
+    J, components = _nees_rows(model)
+    true = _true_matrix(chunk, components, t)
+    e = X.reshape(len(t), model.n) @ J.T - true
+    e[:, 3] = wrap_angle(e[:, 3])
+    C = J @ P.reshape(len(t), model.n, model.n) @ J.T
+    keep = [i for i, c in enumerate(components) if c not in ('V', 'odo_sf_bias')]
+    cross, along = track_errors(e[:, 0], e[:, 1], true[:, 3])
+    normal = np.stack([np.cos(true[:, 3]), -np.sin(true[:, 3])], axis=1)
+    sigma = np.sqrt(np.einsum('ki,kij,kj->k', normal, C[:, :2, :2], normal))
+    return RunResult(t, _quadratic(e, C), J.shape[0], cross, along, sigma, nis, counts,
+                     e**2 / np.diagonal(C, axis1=1, axis2=2), components,
+                     _quadratic(e[:, keep], C[:, keep][:, :, keep]))
+
+
+def _start(core: FusionCore, chunk, meas, rng: np.random.Generator, heading_rms: float,
+           speed_rms: float) -> None:
+    """Start at the fix ``meas`` with the true heading and speed plus a draw of their
+    initial errors (heading first)."""
+    truth = chunk.truth
+    k = int(np.searchsorted(truth.t, meas.stamp - 1e-9))
+    core.start_at_fix(meas, truth.heading[k] + rng.normal(0.0, heading_rms), heading_rms**2,
+                      speed=truth.speed[k] + rng.normal(0.0, speed_rms))
+
+
+def _evaluate(next_eval: float, stamp: float, period: float, estimate, samples: list) -> float:
+    """Before a record at ``stamp`` past the next evaluation time: take the estimate
+    (``(t, x, P)``; it propagates the covariance) if it is at that time; the next time."""
+    if stamp > next_eval + 1e-9:
+        est = estimate()
+        if est is not None and abs(est[0] - next_eval) < 1e-6:
+            samples.append(est)
+        while next_eval < stamp - 1e-9:
+            next_eval += period
+    return next_eval
+
+
+def _start_rms(model: FilterModel, start_heading_rms_rad: float | None) -> tuple[float, float]:
+    sh = model.initial_rms['theta'] if start_heading_rms_rad is None else start_heading_rms_rad
+    return sh, model.initial_rms['V']
 
 
 def run_once(cfg: Mapping[str, Any], eval_period_s: float = 1.0,
@@ -156,34 +182,102 @@ def run_once(cfg: Mapping[str, Any], eval_period_s: float = 1.0,
     model = FilterModel.from_config(cfg)
     core = FusionCore(cfg, model)
     rng = np.random.default_rng(10_000 + int(cfg['run.seed']))
-    truth = chunk.truth
-    sh = model.initial_rms['theta'] if start_heading_rms_rad is None else start_heading_rms_rad
-    sv = model.initial_rms['V']
-    J, components = _nees_rows(model)
-    evaluate = _Evaluation(chunk, J, components)
+    sh, sv = _start_rms(model, start_heading_rms_rad)
+    samples: list = []
+
+    def estimate():
+        est = core.estimate()
+        return None if est is None else (est.stamp, est.x, est.P)
+
     next_eval = None
     for meas in records_from_simulation(chunk, cfg):
         if next_eval is None:
             if meas.kind == 'gps':
-                k = int(np.searchsorted(truth.t, meas.stamp - 1e-9))
-                core.start_at_fix(meas, truth.heading[k] + rng.normal(0.0, sh), sh**2,
-                                  speed=truth.speed[k] + rng.normal(0.0, sv))
+                _start(core, chunk, meas, rng, sh, sv)
                 next_eval = meas.stamp + eval_period_s
             else:
                 core.push(meas)
             continue
-        if meas.stamp > next_eval + 1e-9:
-            est = core.estimate()
-            if est is not None and abs(est.stamp - next_eval) < 1e-6:
-                evaluate(est)
-            while next_eval < meas.stamp - 1e-9:
-                next_eval += eval_period_s
+        next_eval = _evaluate(next_eval, meas.stamp, eval_period_s, estimate, samples)
         core.push(meas)
     core.flush()
-    return RunResult(np.array(evaluate.times), np.array(evaluate.nees), J.shape[0],
-                     np.array(evaluate.cross), np.array(evaluate.along),
-                     np.array(evaluate.cross_sigma), _nis(core), core.summary(),
-                     np.array(evaluate.z2), components, np.array(evaluate.nees_sub))
+    t = np.array([s[0] for s in samples])
+    return _result(chunk, model, t, np.array([s[1] for s in samples]),
+                   np.array([s[2] for s in samples]), _nis(core), core.summary())
+
+
+def run_batch(cfgs: Sequence[Mapping[str, Any]], eval_period_s: float = 1.0,
+              start_heading_rms_rad: float | None = None) -> list[RunResult]:
+    """:func:`run_once` of every configuration (they may differ in ``run.seed`` only),
+    the same numbers from the EKF vectorized over the runs
+    (:class:`~lvnav_fusion.montecarlo.batch_fusion.BatchFusion`: each run's core until
+    all are in step, then the batch); a run the batch cannot follow goes through
+    :func:`run_once`."""
+    if not cfgs:
+        return []
+    base = {k: v for k, v in cfgs[0].items() if k != 'run.seed'}
+    if any({k: v for k, v in c.items() if k != 'run.seed'} != base for c in cfgs[1:]):
+        return [run_once(c, eval_period_s, start_heading_rms_rad) for c in cfgs]
+    chunks = [simulate_seed(c, int(c['run.seed'])) for c in cfgs]
+    streams = sim_streams(cfgs[0], chunks)
+    out: list[RunResult | None] = [None] * len(cfgs)
+    if streams is not None and streams.regular.any():
+        runs = np.flatnonzero(streams.regular)
+        for i, res in zip(runs, _fused(cfgs, chunks, runs, streams.select(runs),
+                                       eval_period_s, start_heading_rms_rad), strict=True):
+            out[i] = res
+    return [r if r is not None else run_once(c, eval_period_s, start_heading_rms_rad)
+            for r, c in zip(out, cfgs, strict=True)]
+
+
+def _fused(cfgs, chunks, runs: np.ndarray, streams, period: float,
+           start_heading_rms_rad: float | None) -> list[RunResult | None]:
+    """:func:`run_once`'s loop over the runs ``runs`` at once (None: a run the batch left)."""
+    cfg = cfgs[0]
+    model = FilterModel.from_config(cfg)
+    cores = [FusionCore(cfg, model) for _ in runs]
+    rngs = [np.random.default_rng(10_000 + int(cfgs[i]['run.seed'])) for i in runs]
+    sh, sv = _start_rms(model, start_heading_rms_rad)
+    samples: list = []
+    batch: BatchFusion | None = None
+
+    def estimate():
+        if batch is not None:
+            return batch.estimate()
+        ests = [core.estimate() for core in cores]
+        return (ests[0].stamp, np.array([e.x for e in ests]), np.array([e.P for e in ests]))
+
+    next_eval = None
+    with np.errstate(all='ignore'):      # a run the batch leaves may go non-finite
+        for r, kind in enumerate(streams.kinds):
+            stamp = float(streams.stamps[r])
+            if next_eval is None:
+                for k, core in enumerate(cores):
+                    if kind == 'gps':
+                        _start(core, chunks[runs[k]], streams.measurement(r, k), rngs[k], sh, sv)
+                    else:
+                        core.push(streams.measurement(r, k))
+                next_eval = stamp + period if kind == 'gps' else None
+                continue
+            next_eval = _evaluate(next_eval, stamp, period, estimate, samples)
+            if batch is not None:
+                batch.push(kind, stamp, streams.values[kind][:, streams.index[r]])
+                continue
+            for k, core in enumerate(cores):
+                core.push(streams.measurement(r, k))
+            if BatchFusion.ready(cores):
+                batch = BatchFusion(cores)
+    if batch is None:
+        for core in cores:
+            core.flush()
+    t = np.array([s[0] for s in samples])
+    X = np.array([s[1] for s in samples]).reshape(len(t), len(runs), model.n)
+    P = np.array([s[2] for s in samples]).reshape(len(t), len(runs), model.n, model.n)
+    return [None if batch is not None and batch.departed[k] else _result(
+        chunks[i], model, t, X[:, k], P[:, k],
+        batch.nis(k) if batch is not None else _nis(core),
+        batch.summary(k) if batch is not None else core.summary())
+        for k, (i, core) in enumerate(zip(runs, cores, strict=True))]
 
 
 def _nis(core) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -195,6 +289,16 @@ def _nis(core) -> dict[str, tuple[np.ndarray, np.ndarray]]:
             s.append(rec.stamp)
             v.append(rec.nis / rec.dim)
     return {k: (np.array(a), np.array(b)) for k, (a, b) in nis.items()}
+
+
+#: Runs fused at once by :func:`consistency` and :func:`accuracy` (memory: the chunks and
+#: the estimates at every evaluation time of that many runs).
+BATCH_RUNS = 100
+
+
+def _batches(cfgs: Sequence[Mapping[str, Any]]) -> list[RunResult]:
+    """:func:`run_batch` over the configurations, :data:`BATCH_RUNS` at a time."""
+    return [r for i in range(0, len(cfgs), BATCH_RUNS) for r in run_batch(cfgs[i:i + BATCH_RUNS])]
 
 
 def chi2_bounds(dof_total: int, runs: int, prob: float = 0.95) -> tuple[float, float]:
@@ -212,12 +316,13 @@ def consistency(preset: str, runs: int, duration_s: float, first_seed: int = 1,
     (configuration: ``preset``, :func:`matched_overrides`, then ``overrides``)."""
     from lvnav_sim.config import load_config
 
-    results = []
+    cfgs = []
     for seed in range(first_seed, first_seed + runs):
         over = dict(matched_overrides())
         over.update(overrides or {})
         over.update({'run.seed': seed, 'run.duration_s': duration_s, 'gps.outages': []})
-        results.append(run_once(load_config(preset, overrides=over)))
+        cfgs.append(load_config(preset, overrides=over))
+    results = _batches(cfgs)
     n_t = min(len(r.t) for r in results)
     t = results[0].t[:n_t]
     keep = t >= t[0] + settle_s
@@ -263,10 +368,10 @@ def accuracy(preset: str, runs: int, duration_s: float, steady_from_s: float,
     from lvnav_sim.config import load_config
 
     errs, sig = [], []
-    for seed in range(first_seed, first_seed + runs):
-        cfg = load_config(preset, overrides={**(overrides or {}), 'run.seed': seed,
-                                             'run.duration_s': duration_s, 'gps.outages': []})
-        r = run_once(cfg)
+    cfgs = [load_config(preset, overrides={**(overrides or {}), 'run.seed': seed,
+                                           'run.duration_s': duration_s, 'gps.outages': []})
+            for seed in range(first_seed, first_seed + runs)]
+    for r in _batches(cfgs):
         keep = r.t >= steady_from_s
         errs.append(r.cross_track_error[keep])
         sig.append(r.cross_track_sigma[keep])

@@ -8,7 +8,8 @@ snapshots), the estimate being the state after every record stamped at or before
 time (:func:`ekf_states`), the truth the simulator's trajectory and error streams at that
 very time (:func:`true_states`). The errors are those of
 :mod:`lvnav_fusion.montecarlo.errors`. The budget check, the EKF consistency check and
-the sweep all run this.
+the sweep all run this; :func:`ekf_states_batch` is :func:`ekf_states` of many runs at once
+(the filters vectorized over the runs, :mod:`lvnav_fusion.montecarlo.batch_fusion`).
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ import numpy as np
 
 from lvnav_fusion.errors import LvnavFusionError
 
-__all__ = ['MonteCarloError', 'ekf_states', 'evaluation_steps', 'sample_index', 'simulate_seed',
-           'state_names', 'step_times', 'true_states']
+__all__ = ['MonteCarloError', 'ekf_states', 'ekf_states_batch', 'evaluation_steps',
+           'sample_index', 'simulate_seed', 'state_names', 'step_times', 'true_states']
 
 
 class MonteCarloError(LvnavFusionError):
@@ -129,3 +130,79 @@ def ekf_states(cfg: Mapping[str, Any], chunk, times: np.ndarray,
         core.push(meas)
     take(math.inf)
     return out if out is not None else np.zeros((0, 0))
+
+
+def ekf_states_batch(cfg: Mapping[str, Any], chunks: Sequence[Any], times: np.ndarray,
+                     start: tuple[float, np.ndarray] | None = None) -> np.ndarray:
+    """:func:`ekf_states` of every run of ``chunks`` (R x E x m), the same numbers (a test
+    compares them to 1e-9) from one filter vectorized over the runs
+    (:class:`~lvnav_fusion.montecarlo.batch_fusion.BatchFusion`): each run's own core until
+    all have started and are in step, then the batch. Runs the batch cannot follow
+    (another record schedule, a record the core would reject, a count going backwards)
+    go through :func:`ekf_states` one at a time."""
+    from lvnav_fusion.montecarlo.batch_fusion import sim_streams
+
+    times = np.asarray(times, float)
+    out: list[np.ndarray | None] = [None] * len(chunks)
+    streams = sim_streams(cfg, chunks) if len(times) else None
+    if streams is not None:
+        runs = np.flatnonzero(streams.regular)
+        if runs.size:
+            states, departed = _batched_states(cfg, streams.select(runs), times, start)
+            for k, i in enumerate(runs):
+                if not departed[k]:
+                    out[i] = states[k]
+    for i, chunk in enumerate(chunks):
+        if out[i] is None:
+            out[i] = ekf_states(cfg, chunk, times, start)
+    return np.array(out)
+
+
+def _batched_states(cfg: Mapping[str, Any], streams, times: np.ndarray,
+                    start: tuple[float, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """The states (R x E x m) of the runs of ``streams`` at ``times`` and the runs the
+    batch did not follow (R,): :func:`ekf_states`'s loop, records applied to each run's
+    core until they are in step, then to one ``BatchFusion``."""
+    from lvnav_fusion.estimator.fusion import FusionCore
+    from lvnav_fusion.montecarlo.batch_fusion import BatchFusion
+
+    R = len(streams.regular)
+    cores = [FusionCore(cfg) for _ in range(R)]
+    if start is not None:
+        for core in cores:
+            core.initialize(float(start[0]), np.array(start[1], float))
+    order = np.argsort(times)
+    out = np.full((R, len(times), cores[0].model.n), np.nan)
+    batch: BatchFusion | None = None
+    j = 0
+
+    def take(limit: float) -> None:
+        nonlocal j
+        while j < len(order) and times[order[j]] < limit - 1e-9:
+            if batch is not None:
+                out[:, order[j]] = batch.estimate()[1]
+            else:
+                for k, core in enumerate(cores):
+                    est = core.estimate()
+                    if est is None:
+                        raise MonteCarloError(
+                            f'the EKF had not started by t = {times[order[j]]:g} s')
+                    out[k, order[j]] = est.x
+            j += 1
+
+    with np.errstate(all='ignore'):      # a run the batch leaves may go non-finite
+        for r, kind in enumerate(streams.kinds):
+            stamp = float(streams.stamps[r])
+            take(stamp)
+            if j == len(order):
+                break
+            if batch is not None:
+                batch.push(kind, stamp, streams.values[kind][:, streams.index[r]])
+                continue
+            for k, core in enumerate(cores):
+                core.push(streams.measurement(r, k))
+            if BatchFusion.ready(cores):
+                batch = BatchFusion(cores)
+        take(math.inf)
+    departed = batch.departed if batch is not None else np.zeros(R, bool)
+    return out, departed

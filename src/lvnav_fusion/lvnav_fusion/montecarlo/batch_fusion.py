@@ -1,0 +1,387 @@
+"""The fusion core's handling of simulated records for N Monte Carlo runs at once.
+
+:class:`BatchFusion` is :class:`lvnav_fusion.estimator.fusion.FusionCore` applying the
+records of ``N`` simulated runs that share one record schedule (the same kinds at the
+same stamps; only the values differ), over a :class:`.batch_ekf.BatchEKF`: the gyro rate
+held as the exogenous input, odometer counts differenced over the filter period with the
+smoothed pulse rate as ``N`` of Eq. 5.28 (and the pulse phase with
+``filter.odometer_quantization_model: phase``), gated fixes with the lock-out reset of
+:mod:`lvnav_fusion.estimator.recovery`, the odometer scale-factor bias a consider state
+while a run is unaided, bursts (``too_fast``) as the core counts them. Everything that
+differs between runs (gates, consider states, lock-outs, resets) is per run.
+
+How a Monte Carlo uses it (:func:`lvnav_fusion.montecarlo.run.ekf_states_batch`,
+:func:`lvnav_fusion.montecarlo.ekf_consistency.run_batch`): :func:`sim_streams` stacks the
+runs' records (the values ``records_from_simulation`` gives, as arrays); each run's own
+``FusionCore`` takes the records until every run has started and they are in step
+(:meth:`BatchFusion.ready`: started in ``map``, same filter time, same odometer interval,
+no covariance propagation pending); from there one :class:`BatchFusion` takes the rest.
+A run the batch cannot follow exactly is flagged: its schedule differs, a record fails
+the core's screen (:attr:`Streams.regular`), or a count goes backwards or is implausible
+(:attr:`BatchFusion.departed`); the caller runs those through the single filter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from lvnav_fusion import sensors
+from lvnav_fusion.estimator.fusion import FusionCore
+from lvnav_fusion.estimator.records import Measurement
+from lvnav_fusion.estimator.recovery import reset_to_fix
+from lvnav_fusion.montecarlo.batch_ekf import BatchEKF, BatchUpdate
+from lvnav_fusion.sensors.gyro import GyroParams
+from lvnav_fusion.sensors.odometer import COUNT_MODULUS, PULSE_RATE_WEIGHT, OdometerParams
+
+__all__ = ['BatchFusion', 'Streams', 'sim_streams']
+
+
+# --- the records of N runs ------------------------------------------------------------------
+def _gyro(chunk, cfg) -> tuple[np.ndarray, np.ndarray] | None:
+    """Gyro records: the volts converted with the nominal scale factor (Eq. 3.3)."""
+    s = chunk.gyro
+    if s is None:
+        return None
+    p = GyroParams.from_config(cfg)
+    rate = p.nominal_scale_factor * (np.asarray(s.volts, float) - p.nominal_voltage_v)
+    return np.asarray(s.t, float), rate[:, None]
+
+
+def _odometer(chunk, cfg) -> tuple[np.ndarray, np.ndarray] | None:
+    """Odometer records: the cumulative count modulo 2**32."""
+    s = chunk.odometer
+    if s is None:
+        return None
+    return np.asarray(s.t, float), np.mod(np.asarray(s.count), COUNT_MODULUS).astype(float)[:, None]
+
+
+def _gps(chunk, cfg) -> tuple[np.ndarray, np.ndarray] | None:
+    """GPS records: the available fixes, ENU m."""
+    g = chunk.gps
+    if g is None:
+        return None
+    ok = np.asarray(g.available, bool)
+    return np.asarray(g.t, float)[ok], np.stack([np.asarray(g.east, float)[ok],
+                                                 np.asarray(g.north, float)[ok]], axis=1)
+
+
+#: The record kinds the batch applies, with their records from a chunk (the values of
+#: each sensor's ``sim_records``, as arrays: a test compares them).
+_STREAMS = {'gyro': _gyro, 'odometer': _odometer, 'gps': _gps}
+
+
+@dataclass
+class Streams:
+    """The records of N runs on one schedule: record ``r`` is of ``kinds[r]`` at
+    ``stamps[r]``, its value for run ``i`` is ``values[kinds[r]][i, index[r]]``.
+    ``regular[i]``: run ``i`` has this schedule and every record passes the core's screen."""
+
+    kinds: tuple[str, ...]
+    stamps: np.ndarray
+    index: np.ndarray
+    values: dict[str, np.ndarray]
+    regular: np.ndarray
+
+    def measurement(self, r: int, i: int) -> Measurement:
+        """Record ``r`` of run ``i`` as the core takes it."""
+        kind = self.kinds[r]
+        return Measurement(kind, float(self.stamps[r]), self.values[kind][i, self.index[r]].copy())
+
+    def select(self, runs: np.ndarray) -> Streams:
+        """The streams of the runs ``runs`` (indices) only."""
+        return Streams(self.kinds, self.stamps, self.index,
+                       {k: v[runs] for k, v in self.values.items()}, self.regular[runs])
+
+
+def _screen(kind: str, values: np.ndarray, limits) -> np.ndarray:
+    """(N,) bool: every record of ``kind`` (values N x count x dim) passes the core's
+    screen (``FusionCore.screen``: finite, physical limits, the kind's own check)."""
+    ok = np.all(np.isfinite(values), axis=(1, 2))
+    if kind == 'gyro':                 # out_of_range / implausible beyond either limit
+        limit = min(limits.gyro_full_scale_rad_s, limits.max_yaw_rate_rad_s)
+        ok &= np.all(np.abs(values[..., 0]) <= limit, axis=1)
+    elif kind == 'odometer':
+        c = values[..., 0]
+        ok &= np.all((c >= 0) & (c < COUNT_MODULUS) & (c == np.floor(c)), axis=1)
+    return ok
+
+
+def sim_streams(cfg: Mapping[str, Any], chunks: Sequence[Any]) -> Streams | None:
+    """The records of the simulated runs ``chunks`` as :class:`Streams` (the schedule is
+    the first run's), or None when the batch cannot apply them (another record kind,
+    input delays, stamps that are not strictly increasing per kind, a gap over
+    ``fusion.reset_jump_s``)."""
+    core = FusionCore(cfg)
+    if any(core.delay_s.values()):
+        return None
+    for sensor in sensors.SENSORS:
+        if sensor.name not in _STREAMS and any(sensor.sim_records(c, cfg) for c in chunks):
+            return None
+    per_kind = {}
+    for kind, extract in _STREAMS.items():
+        runs = [extract(c, cfg) for c in chunks]
+        if runs[0] is not None:
+            per_kind[kind] = runs
+    if not per_kind:
+        return None
+    regular = np.ones(len(chunks), bool)
+    values = {}
+    for kind, runs in per_kind.items():
+        t0, v0 = runs[0]
+        if t0.size > 1 and not np.all(np.diff(t0) > 0.0):
+            return None
+        same = [r is not None and np.array_equal(r[0], t0) for r in runs]
+        regular &= same
+        values[kind] = np.stack([r[1] if ok else np.zeros_like(v0)
+                                 for r, ok in zip(runs, same, strict=True)])
+        regular &= _screen(kind, values[kind], core.limits)
+    rank = {s.name: k for k, s in enumerate(sensors.SENSORS)}
+    kinds = list(per_kind)
+    stamps = np.concatenate([per_kind[k][0][0] for k in kinds])
+    ranks = np.concatenate([np.full(per_kind[k][0][0].size, rank[sensors.owner(k).name])
+                            for k in kinds])
+    which = np.concatenate([np.full(per_kind[k][0][0].size, j) for j, k in enumerate(kinds)])
+    index = np.concatenate([np.arange(per_kind[k][0][0].size) for k in kinds])
+    order = np.lexsort((ranks, stamps))              # stable: as records_from_simulation
+    stamps = stamps[order]
+    if stamps.size > 1 and np.max(np.diff(stamps)) > core.reset_jump_s:
+        return None
+    return Streams(tuple(kinds[j] for j in which[order]), stamps, index[order], values,
+                   regular)
+
+
+# --- the fusion core over N runs ------------------------------------------------------------
+#: Pulses between the two evaluations of the odometer's rows that give their slope in ``N``.
+_SLOPE_STEP = 2.0**20
+
+
+def _nan_if_none(v: float | None) -> float:
+    return math.nan if v is None else float(v)
+
+
+class BatchFusion:
+    """``FusionCore`` over ``N`` runs in step (module docstring); built from their cores."""
+
+    def __init__(self, cores: Sequence[FusionCore]) -> None:
+        if not self.ready(cores):
+            raise ValueError('the cores are not in step (BatchFusion.ready)')
+        first = cores[0]
+        self.model = model = first.model
+        self.ekf = BatchEKF.stack([c.ekf for c in cores])
+        self._schedule = first            # bursts: the schedule is the same for every run
+        self.t = float(first.aux.t)
+        aux = [c.aux for c in cores]
+        self.omega = np.array([a.omega for a in aux], float)
+        self.count = np.array([_nan_if_none(a.count) for a in aux])
+        self.count_t = aux[0].count_t
+        self.pulse_rate = np.array([_nan_if_none(a.pulse_rate) for a in aux])
+        self.aided_t = np.array([_nan_if_none(a.aided_t) for a in aux])
+        self.first_rejected = np.array([_nan_if_none(a.lockout.first_rejected_s) for a in aux])
+        self.departed = np.zeros(len(cores), bool)
+        self.odometer: OdometerParams = model.params['odometer']
+        self.limits = first.limits
+        self.aiding_timeout_s = first.aiding_timeout_s
+        self.reset_after_s = first.reset_after_s
+        self._consider = first._consider
+        self._gps_H = model.measure('gps', np.zeros(model.n))[1] if model.gps_mode else None
+        self._R = {k: model.default_R(k) for k in ('odometer', 'gps')
+                   if k == 'odometer' or model.gps_mode}
+        for c in cores:
+            c.flush()                                # the innovations so far, final
+        self.cores = list(cores)
+        self.log: list[tuple[str, float, np.ndarray, np.ndarray, int]] = []
+        self._tally: dict[tuple[str, str], np.ndarray] = {}
+        self._last: dict[str, np.ndarray] = {}
+        self._odo_rows: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._handlers = {'gyro': self._on_rate, 'odometer': self._on_count, 'gps': self._on_fix}
+
+    @staticmethod
+    def ready(cores: Sequence[FusionCore]) -> bool:
+        """Whether the cores are in step: started in ``map``, the same filter time, newest
+        stamp and odometer interval start, the pulse rate known, no covariance
+        propagation pending, no restart candidates held."""
+        a0 = cores[0].aux
+        for c in cores:
+            a = c.aux
+            if not (a.initialized and a.frame == 'map') or c.ekf._pending_x is not None:
+                return False
+            if a.t != a0.t or a.count_t != a0.count_t or c._newest != cores[0]._newest:
+                return False
+            if c._restart or (c.cfg['odometer.enabled'] and (a.count is None
+                                                               or a.pulse_rate is None)):
+                return False
+        return True
+
+    # -- records ---------------------------------------------------------------------------
+    def push(self, kind: str, stamp: float, values: np.ndarray) -> None:
+        """Apply record ``kind`` at ``stamp`` with every run's value (N, dim)."""
+        if self._schedule._too_fast(kind, stamp):
+            self._count(kind, False, 'too_fast')
+            return
+        if sensors.kind(kind).exogenous:
+            self.omega = values[:, 0]
+        self.ekf.predict(self.omega, stamp - self.t)
+        self.t = max(self.t, stamp)
+        self._handlers[kind](stamp, values)
+
+    @property
+    def runs(self) -> int:
+        """Number of runs."""
+        return self.ekf.runs
+
+    def estimate(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """``(stamp, x, P)`` of every run now (``FusionCore.estimate``; it propagates the
+        covariance, as the core's does)."""
+        P = self.ekf.P
+        return self.t, self.ekf.x.copy(), P.copy()
+
+    def _on_rate(self, stamp: float, values: np.ndarray) -> None:
+        self._count('gyro', True, '')
+
+    def _on_count(self, stamp: float, values: np.ndarray) -> None:
+        """``sensors.odometer._on_count`` for every run (Eq. 5.25, 5.28)."""
+        p = self.odometer
+        count = values[:, 0]
+        delta = (count - self.count) % COUNT_MODULUS
+        interval = stamp - self.count_t
+        bad = (delta > COUNT_MODULUS // 2) | (interval <= 0.0) | (
+            delta * p.scale_m > self.limits.max_speed_m_s * interval)
+        self.departed |= bad                   # backwards / implausible: not followed
+        if interval < float(self.model.period_s) - 1e-6:
+            self._count('odometer', True, '')
+            return
+        self.count, self.count_t = count, stamp
+        rate = delta / interval
+        pulses = self.pulse_rate * interval
+        self.pulse_rate = self.pulse_rate + PULSE_RATE_WEIGHT * (rate - self.pulse_rate)
+        if not self.model.has('odo_sf_bias'):
+            self._count('odometer', True, '')
+            return
+        distance = delta * p.scale_m
+        res = self.ekf.update(distance[:, None], self._odometer_H(pulses, interval),
+                              self._R['odometer'], consider=self._unaided(stamp),
+                              consider_states=self._consider)
+        if p.phase:                            # this count's phase d_k (Eq. 3.22)
+            i = self.model.index['odo_phase']
+            self.ekf.substitute(i, res.H[:, 0, :], -distance, res.accepted)
+            self.ekf.restart_state(i, p.noise_m ** 2, ~res.accepted)
+        self._outcome('odometer', stamp, res)
+
+    def _odometer_H(self, pulses: np.ndarray, interval: float) -> np.ndarray:
+        """``H`` (N, 1, n) of the odometer's distance (``FilterModel.measure``, Eq. 5.28)
+        with each run's ``N = pulses``: the model's own rows, which are affine in ``N``
+        (``V T -/+ a T^2/2 - S_b N - K_S_b V N``), ``H(0) + N dH/dN`` (the slope from a
+        power-of-two step, to an ulp of the model's)."""
+        key = float(interval)
+        if self._odo_rows is None or self._odo_rows[0] != key:
+            x0 = np.zeros(self.model.n)
+            H0 = self.model.measure('odometer', x0, pulses=0.0, interval_s=key)[1]
+            H1 = self.model.measure('odometer', x0, pulses=_SLOPE_STEP, interval_s=key)[1]
+            self._odo_rows = (key, H0, (H1 - H0) / _SLOPE_STEP)
+        _, H0, dH = self._odo_rows
+        return H0 + pulses[:, None, None] * dH
+
+    def _unaided(self, stamp: float) -> np.ndarray | None:
+        """``FusionCore.consider_states`` per run: no position accepted within
+        ``fusion.aiding_timeout_s``."""
+        if not self._consider or self.aiding_timeout_s <= 0.0:
+            return None
+        return np.isnan(self.aided_t) | (stamp - self.aided_t > self.aiding_timeout_s)
+
+    def _on_fix(self, stamp: float, values: np.ndarray) -> None:
+        """A fix (``sensors.gps._on_fix``, ``FusionCore._recover``): gated update, the
+        lock-out clock per run, a reset to the fix when it is due."""
+        if self._gps_H is None:
+            self._count('gps', False, 'unused')
+            return
+        res = self.ekf.update(values, self._gps_H, self._R['gps'])
+        first = self.first_rejected
+        first = np.where(res.accepted, math.nan, first)
+        first = np.where(res.gated & np.isnan(first), stamp, first)
+        due = (res.gated & (self.reset_after_s > 0.0) & ~np.isnan(first)
+               & (stamp - first >= self.reset_after_s))
+        for k in np.flatnonzero(due):           # rare: one run at a time, the core's code
+            x, P = reset_to_fix(self.model, self.ekf.x[k], self.ekf.P[k], values[k],
+                                self._R['gps'])
+            self.ekf.set_run(k, x, P)
+        first = np.where(due, math.nan, first)
+        self.first_rejected = first
+        fused = res.accepted | due
+        self.aided_t = np.where(fused, stamp, self.aided_t)
+        self._outcome('gps', stamp, res, reset=due)
+
+    # -- counts and innovations ------------------------------------------------------------
+    def _count(self, kind: str, accepted: np.ndarray | bool, reason: str,
+               reasons: np.ndarray | None = None, reset: np.ndarray | None = None) -> None:
+        """Add one record's outcome per run (``FusionCore._count``): ``accepted`` (N,)
+        bool or one bool for every run; ``reasons`` (N,) str overrides ``reason`` for the
+        rejected runs."""
+        if isinstance(accepted, bool):          # the same outcome for every run
+            key = 'accepted' if accepted else 'rejected'
+            self._add(kind, key, 1)
+            if not accepted and reason:
+                self._add(kind, f'rejected_{reason}', 1)
+            return
+        self._add(kind, 'accepted', accepted)
+        rejected = ~accepted
+        self._add(kind, 'rejected', rejected)
+        if reset is not None and reset.any():
+            self._add(kind, 'reset', reset)
+        if not rejected.any():
+            return
+        if reasons is None:
+            if reason:
+                self._add(kind, f'rejected_{reason}', rejected)
+            return
+        for why in set(reasons[rejected].tolist()):
+            self._add(kind, f'rejected_{why}', rejected & (reasons == why))
+
+    def _add(self, kind: str, key: str, add: np.ndarray | int) -> None:
+        self._tally[kind, key] = self._tally.get((kind, key), 0) + add
+
+    def _outcome(self, kind: str, stamp: float, res: BatchUpdate,
+                 reset: np.ndarray | None = None) -> None:
+        accepted = res.accepted if reset is None else res.accepted | reset
+        reasons = np.where(res.gated, 'gate', 'numerical')
+        self._count(kind, accepted, '', reasons=reasons, reset=reset)
+        self.log.append((kind, stamp, res.nis, res.accepted, res.H.shape[1]))
+        self._last[kind] = (res.nis / res.threshold if math.isfinite(res.threshold)
+                            else np.zeros(self.runs))
+
+    def nis(self, k: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Run ``k``: NIS / dim of every accepted update per sensor ``(stamps, values)``,
+        its core's before the batch and the batch's."""
+        out: dict[str, tuple[list, list]] = {}
+        for rec in self.cores[k].innovations:
+            if rec.accepted:
+                s, v = out.setdefault(rec.sensor, ([], []))
+                s.append(rec.stamp)
+                v.append(rec.nis / rec.dim)
+        for kind, stamp, nis, accepted, dim in self.log:
+            if accepted[k]:
+                s, v = out.setdefault(kind, ([], []))
+                s.append(stamp)
+                v.append(float(nis[k]) / dim)
+        return {kind: (np.array(a), np.array(b)) for kind, (a, b) in out.items()}
+
+    def summary(self, k: int) -> dict[str, Any]:
+        """Run ``k``'s ``FusionCore.summary``: counts per kind and reason, the last test
+        ratio per kind, resets."""
+        core = self.cores[k]
+        out: dict[str, Any] = {kind: dict(v) for kind, v in core.counts.items()}
+        for (kind, key), arr in self._tally.items():
+            c = out.setdefault(kind, {'accepted': 0, 'rejected': 0})
+            n = int(arr[k] if np.ndim(arr) else arr)
+            if n or key in ('accepted', 'rejected'):
+                c[key] = c.get(key, 0) + n
+        for kind, rec in core.ekf.last.items():
+            out.setdefault(kind, {'accepted': 0, 'rejected': 0})['test_ratio'] = rec.test_ratio
+        for kind, ratio in self._last.items():
+            out[kind]['test_ratio'] = float(ratio[k])
+        out['resets'] = core.resets
+        return out
