@@ -315,10 +315,20 @@ class FilterModel:
         Exact (Van Loan) for the model with the mean speed over the step and the mid-step
         heading held; ``Q`` includes the gyro input noise ``B sigma^2(dt) B^T``.
         """
-        phi_b, q_b, b_b = self._rotation_basis(dt)
+        return self.transition_at(*self.transition_point(x, omega_meas, dt), dt)
+
+    def transition_point(self, x: np.ndarray, omega_meas: float,
+                         dt: float) -> tuple[float, float]:
+        """``(V, theta_mid)``: mean speed and mid-step heading, all of ``x`` and
+        ``omega_meas`` that :meth:`transition` reads (:func:`linearize` caches on it)."""
         a, tau = float(x[State.A]), self.tau_a
         V = float(x[State.V]) + a * tau * (1.0 + tau * math.expm1(-dt / tau) / dt)
-        th_mid = float(x[State.THETA]) + 0.5 * (omega_meas - float(x[State.GYRO_BIAS])) * dt
+        return V, float(x[State.THETA]) + 0.5 * (omega_meas - float(x[State.GYRO_BIAS])) * dt
+
+    def transition_at(self, V: float, th_mid: float,
+                      dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`transition` at its :meth:`transition_point` ``(V, th_mid)``."""
+        phi_b, q_b, b_b = self._rotation_basis(dt)
         s, c = math.sin(th_mid), math.cos(th_mid)
         w = (1.0, s, c, s * s, s * c, c * c)
         wv = w + tuple(V * v for v in w)

@@ -56,6 +56,8 @@ class Linearization:
     H_f: Mapping[str, np.ndarray]
     R_f: Mapping[str, np.ndarray]
     P0_f: np.ndarray
+    transition_of_step: np.ndarray | None = None   # (K-1,) index of each step's distinct
+    #                                  transition: steps with equal index share Phi, Q, B
 
 
 def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearization:
@@ -78,24 +80,71 @@ def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearizati
     for k in range(1, K):           # nominal position: integrate the nominal motion
         step = model.propagate(xbar[k - 1], float(nominal.yaw_rate[k - 1]), float(dts[k - 1]))
         xbar[k, State.PX], xbar[k, State.PY] = step[State.PX], step[State.PY]
-    Phi = np.zeros((K - 1, n, n))
-    Q = np.zeros((K - 1, n, n))
-    B = np.zeros((K - 1, n, 1))
-    for k in range(K - 1):
-        Phi[k], Q[k], B[k] = model.transition(xbar[k], float(nominal.yaw_rate[k]),
-                                              float(dts[k]))
+    transition_of_step, Phi, Q, B = _transitions(model, xbar, nominal.yaw_rate, dts)
     T = float(np.median(dts))
-    H: dict[str, np.ndarray] = {}
-    R: dict[str, np.ndarray] = {}
-    for name in model.sensors():
-        spec = sensors.kind(name)
-        rows = []
-        for k in range(K):
-            kwargs = spec.linear_kwargs(model, nominal, k, T) if spec.linear_kwargs else {}
-            rows.append(spec.measure(model, xbar[k], **kwargs)[1])
-        H[name] = np.array(rows)
-        R[name] = model.default_R(name)
+    H = _Rows(model, nominal, xbar, T)
+    R = {name: model.default_R(name) for name in H}
     return Linearization(
         names=model.names, index=dict(model.index), period_s=T, xbar_f=xbar, Phi_f=Phi,
         Q_f=Q, B=B, Psi_f=model.gyro_sample_variance(T), H_f=H, R_f=R,
-        P0_f=model.initial_covariance())
+        P0_f=model.initial_covariance(), transition_of_step=transition_of_step)
+
+
+def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.ndarray,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``FilterModel.transition`` of every step (Eq. 2.49), computed once per distinct
+    :meth:`~FilterModel.transition_point` (a piecewise-constant nominal has a few): the
+    index of each step's distinct transition, and the per-step ``Phi``, ``Q``, ``B``."""
+    K1 = dts.size
+    index: dict[tuple[float, float, float], int] = {}
+    uniq: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    of_step = np.empty(K1, dtype=np.intp)
+    for k in range(K1):
+        dt = float(dts[k])
+        point = model.transition_point(xbar[k], float(yaw_rate[k]), dt)
+        key = (*point, dt)
+        u = index.get(key)
+        if u is None:
+            u = index[key] = len(uniq)
+            uniq.append(model.transition_at(*point, dt))
+        of_step[k] = u
+    Phi, Q, B = (np.array([m[i] for m in uniq])[of_step] for i in range(3))
+    return of_step, Phi, Q, B
+
+
+class _Rows(Mapping):
+    """The filter's measurement rows of each kind at every sample (``K x rows x n``),
+    computed on first use (an analysis reads only its sensors' kinds); a kind with a
+    fixed Jacobian and no per-sample arguments is evaluated once."""
+
+    def __init__(self, model: Any, nominal: NominalTrajectory, xbar: np.ndarray,
+                 T: float) -> None:
+        self._args = (model, nominal, xbar, T)
+        self._names = model.sensors()
+        self._rows: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        hit = self._rows.get(name)
+        if hit is None:
+            if name not in self._names:
+                raise KeyError(name)
+            hit = self._rows[name] = _rows(*self._args, sensors.kind(name))
+        return hit
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+def _rows(model: Any, nominal: NominalTrajectory, xbar: np.ndarray, T: float,
+          spec: Any) -> np.ndarray:
+    K = xbar.shape[0]
+    if spec.fixed_jacobian and spec.linear_kwargs is None:
+        return np.repeat(spec.measure(model, xbar[0])[1][None], K, axis=0)
+    rows = []
+    for k in range(K):
+        kwargs = spec.linear_kwargs(model, nominal, k, T) if spec.linear_kwargs else {}
+        rows.append(spec.measure(model, xbar[k], **kwargs)[1])
+    return np.array(rows)
