@@ -210,3 +210,13 @@ def test_recorded_poses_give_schedule_filter_R_and_matcher_error():
     np.testing.assert_allclose(rows.dz, 0.0, atol=1e-9)
     no_truth = map_rows(road, t, xy, heading, 0.5, poses, truth=False)
     assert no_truth.matcher_error_m2 is None
+
+
+def test_a_missing_road_map_is_one_clear_error(lane_bags, tmp_path):
+    """The bag names a map this machine lacks: one line naming the bag and the file."""
+    from lvnav_fusion.analysis.budget import BudgetError
+
+    missing = tmp_path / 'gone.osm'
+    with pytest.raises(BudgetError, match=r'map-matching needs the road map of the drive: '
+                                          r'.*gone\.osm: no such map file'):
+        compute_bag(str(lane_bags[0]), {'trajectory.map_file': str(missing)})
