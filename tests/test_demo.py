@@ -118,3 +118,17 @@ def test_rosbags_and_mcap_find_every_topic_with_its_type_and_count(demo):
     for topic, msgtype in EXPECTED_TYPES.items():
         assert by_rosbags[topic][0] == msgtype, topic
         assert by_rosbags[topic][1] > 0, topic
+
+
+def test_the_loop_is_closed_and_compared_with_the_open_loop(demo):
+    """Issue 13: the default demo feeds the map-matched poses to ekf_node; the report
+    compares with the open loop (``lvnav fuse`` without the map) and the fused cross-track
+    RMS is within 1.5x of the matched one."""
+    out, stdout = demo
+    loop = json.loads((out / 'report' / 'loop.json').read_text())
+    summary = json.loads((out / 'report' / 'summary.json').read_text())
+    assert int(summary['health']['map']['accepted']) > 0.8 * loop['fed_poses']
+    assert loop['closed_loop']['cross_track_rms_m'] <= 1.5 * loop['matched_cross_track_rms_m']
+    assert loop['closed_loop']['cross_track_rms_m'] < loop['open_loop']['cross_track_rms_m']
+    assert 'Open loop against closed loop' in (out / 'report' / 'report.md').read_text()
+    assert 'Open loop against closed loop' in stdout

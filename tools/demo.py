@@ -6,6 +6,9 @@
 2. When the drive ends, the nodes are stopped (SIGINT) and the bag is finalized.
 3. ``analysis_node`` replays the bag and writes ``<out>/report/`` (report.md, report.html,
    figures, summary.json).
+4. With map matching on (the default preset: the loop closed), ``lvnav fuse`` replays the
+   bag without the map (the open loop) and ``tools/demo_loop.py`` compares the two
+   (appended to report.md, ``report/loop.json``).
 A terminal shows a progress bar for the drive (from ``/clock``) and for the analysis,
 and ends with the summary table and the report's path.
 """
@@ -27,6 +30,10 @@ from lvnav_sim.resources import resolve_path
 from lvnav_sim.testing import launch, require_loopback_env, stop, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
+#: mapmatch_node takes one estimate per GPS period (2 Hz): the rate of new position
+#: information; ekf_node publishes 20-30 estimates per second of data, more than the
+#: matcher keeps up with at 10x real time (docs/demo.md, "Closing the loop").
+MATCH_PERIOD_S = 0.5
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
@@ -96,7 +103,8 @@ def run_drive(cfg_file: Path, duration_s: float, bag_dir: Path, logs: Path,
             procs['mapmatch_node'] = launch('lvnav_mapmatch', 'mapmatch_node', ros_args=[
                 *common, '-p', f'map_file:={map_file}',
                 '-p', f'datum_lat_deg:={cfg["datum.latitude_deg"]}',
-                '-p', f'datum_lon_deg:={cfg["datum.longitude_deg"]}'],
+                '-p', f'datum_lon_deg:={cfg["datum.longitude_deg"]}',
+                '-p', f'match_period_s:={MATCH_PERIOD_S}'],
                 log_path=logs / 'mapmatch_node.log')
         listeners = list(procs)
         if not wait_until(lambda: watcher.has_nodes(listeners), 30.0, spin=watcher.spin):
@@ -163,6 +171,19 @@ def run_analysis(bag_dir: Path, report_dir: Path, logs: Path) -> dict:
     return json.loads((report_dir / 'summary.json').read_text())
 
 
+def compare_loops(bag_dir: Path, out: Path, report_dir: Path, logs: Path, cfg) -> dict:
+    """Step 4: the open loop (``lvnav fuse`` on the bag without the map) against the live
+    closed loop; appended to report.md, in report/loop.json (tools/demo_loop.py)."""
+    import demo_loop
+
+    open_bag = demo_loop.open_loop_bag(bag_dir, out / 'open_loop', logs / 'open_loop.log')
+    loop = demo_loop.compare(bag_dir, open_bag, cfg)
+    (report_dir / 'loop.json').write_text(json.dumps(loop, indent=2) + '\n', encoding='utf-8')
+    with (report_dir / 'report.md').open('a', encoding='utf-8') as f:
+        f.write('\n' + loop['markdown'])
+    return loop
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parse(sys.argv[1:] if argv is None else argv)
     require_loopback_env()
@@ -187,7 +208,12 @@ def main(argv: list[str] | None = None) -> int:
     run_drive(cfg_file, cfg['run.duration_s'], bag_dir, logs, args.real_time_factor)
     drive_s = time.monotonic() - start
     summary = run_analysis(bag_dir, report_dir, logs)
+    loop = None
+    if cfg['map_matching.enabled']:
+        loop = compare_loops(bag_dir, out, report_dir, logs, cfg)
     print()
+    if loop is not None:
+        print(loop['markdown'])
     print(summary.get('markdown', ''))
     print(f'drive {drive_s:.0f} s wall, total {time.monotonic() - start:.0f} s wall')
     print(f'report: {report_dir / "report.md"} (and report.html, figures)')

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 import sys
 import time
 from collections import Counter
@@ -47,6 +48,7 @@ from geometry_msgs.msg import Point, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -121,7 +123,9 @@ class MapMatchNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
-        self.sub = self.create_subscription(Odometry, ODOMETRY_TOPIC, self.on_odometry, qos)
+        # raw: an estimate thinned out by match_period_s costs its stamp, not a decode
+        self.sub = self.create_subscription(Odometry, ODOMETRY_TOPIC, self.on_odometry, qos,
+                                            raw=True)
         self.create_timer(1.0, self.publish_diagnostics)
 
     def _load(self) -> None:
@@ -160,9 +164,9 @@ class MapMatchNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def on_odometry(self, msg: Odometry, info: dict) -> None:
-        """One odometry message and its rclpy message info (two parameters, no default:
-        rclpy passes the info only to a callback that needs two arguments)."""
+    def on_odometry(self, data: bytes, info: dict) -> None:
+        """One serialized odometry message and its rclpy message info (two parameters, no
+        default: rclpy passes the info only to a callback that needs two arguments)."""
         seq = info.get('publication_sequence_number') if info else None
         lost = self.gaps.see(seq, self.sub.get_publisher_count())
         if lost:
@@ -171,10 +175,16 @@ class MapMatchNode(Node):
         if self.matcher is None:
             self._reject('no_map', self.map_error)
             return
-        t = stamp_seconds(msg.header.stamp)
+        t = _cdr_stamp_s(data)
         if self.taken_t <= t < self.taken_t + self.match_period_s:
             self.skipped += 1               # thinned out, not a rejection
             return
+        try:
+            msg = deserialize_message(data, Odometry)
+        except Exception as exc:  # a message that does not decode
+            self._reject('undecodable', str(exc))
+            return
+        t = stamp_seconds(msg.header.stamp)
         try:
             est = estimate_from_odometry(msg, self.frame_id)
         except OdometryRejected as exc:
@@ -286,6 +296,15 @@ class MapMatchNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
         self.diag_pub.publish(arr)
+
+
+def _cdr_stamp_s(data: bytes) -> float:
+    """``header.stamp`` of a serialized message that starts with a Header (CDR: a 4-byte
+    encapsulation, then int32 sec, uint32 nanosec), s; NaN when too short."""
+    if len(data) < 12:
+        return math.nan
+    sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec + nsec * 1e-9
 
 
 def _seconds(node: Node, name: str) -> float:

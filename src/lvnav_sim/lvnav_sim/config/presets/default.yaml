@@ -10,3 +10,9 @@ compass: {enabled: true, disturbance_psd: 0.0}
 # what is left. Measured (docs/demo.md): with the merge, 0 gyro / 1 odometer / 1 GPS
 # rejections in 6001 / 6001 / 1081 inputs; without it, 2028 stale gyro samples at 0.2 s.
 filter: {reorder_window_s: 2.0}
+# The loop closed (issue 13, docs/demo.md "Closing the loop"): ekf_node fuses
+# mapmatch_node's poses. A pose is computed from ekf_node's own output and comes back
+# late: measured 0 s median, 1.1 s p90, 7.2 s p99, 9.0 s max of sim time behind the
+# filter (600 s drive, 10x, loaded machine), so the pose's own reorder window is 10 s.
+map_matching: {enabled: true}
+fusion: {mapmatch: {max_lag_s: 10.0}}
