@@ -68,8 +68,9 @@ class BaselineMatch:
 class BaselineResult:
     name: str
     matches: list[BaselineMatch]
-    elapsed_s: float  # matching only
+    elapsed_s: float  # matching only, wall clock
     prepare_s: float = 0.0  # map conversion (and UBODT) for this map, once
+    cpu_s: float = math.nan  # matching only, this process's CPU time (time.process_time)
 
     @property
     def updates_per_s(self) -> float:
@@ -133,7 +134,7 @@ class LeuvenBaseline:
 
         path = [(float(y), float(x)) for x, y in np.asarray(xy, dtype=float)]
         out: list[BaselineMatch | None] = [None] * len(path)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         start = 0
         while start < len(path):
             matcher = DistanceMatcher(self._con, only_edges=True, **self.settings)
@@ -150,8 +151,9 @@ class LeuvenBaseline:
                 out[k] = BaselineMatch(seg, int(self.map.way_id[seg]),
                                        np.array([float(px), float(py)]))
             start += 1 if not best else int(last) + 1
-        elapsed = time.perf_counter() - t0
-        return BaselineResult(self.name, [m or _NONE for m in out], elapsed, self.prepare_s)
+        elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+        return BaselineResult(self.name, [m or _NONE for m in out], elapsed, self.prepare_s,
+                              cpu)
 
 
 class FmmBaseline:
@@ -193,7 +195,7 @@ class FmmBaseline:
         n = len(xy)
         pts = [(float(x), float(y)) for x, y in xy]
         out: list[BaselineMatch | None] = [None] * n
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         with _quiet_fds():
             traj = fastmm.Trajectory.from_xy_tuples(pts)
             res = self._matcher.match(traj, max_candidates=FMM_MAX_CANDIDATES,
@@ -212,8 +214,9 @@ class FmmBaseline:
                             seg = int(self.map.arc_segment[int(edge.edge_id)])
                             out[k] = BaselineMatch(seg, int(self.map.way_id[seg]),
                                                    np.array([cand.x, cand.y], dtype=float))
-        elapsed = time.perf_counter() - t0
-        return BaselineResult(self.name, [m or _NONE for m in out], elapsed, self.prepare_s)
+        elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+        return BaselineResult(self.name, [m or _NONE for m in out], elapsed, self.prepare_s,
+                              cpu)
 
 
 BASELINES = {'leuven': LeuvenBaseline, 'fastmm': FmmBaseline}

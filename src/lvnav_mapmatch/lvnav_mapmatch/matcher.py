@@ -81,6 +81,7 @@ from lvnav_sim.roadmap import RoadMap
 __all__ = ['CostMatcher', 'Estimate', 'Match', 'MatcherParams', 'check_non_negative']
 
 TWIN_MAX_ANGLE_RAD = math.radians(30.0)  # D13: a branch this close to parallel gets a twin
+_REAL = (int, float, np.floating)
 
 
 
@@ -149,9 +150,10 @@ class CostMatcher:
         return self.c.point.copy()
 
     # ------------------------------------------------------------------ input checks
-    def _check(self, est: Estimate) -> tuple[np.ndarray, float, float | None, float | None]:
+    def _check(self, est: Estimate) -> tuple[tuple[float, float, float], float, float | None,
+                                             float | None]:
         vals = (est.t, est.x, est.y)
-        if not all(isinstance(v, (int, float, np.floating)) and math.isfinite(v) for v in vals):
+        if not all([isinstance(v, _REAL) and math.isfinite(v) for v in vals]):
             raise MatchInputError(f'estimate time/position must be finite, got t={est.t}, '
                                   f'x={est.x}, y={est.y}')
         if self.last_t is not None and est.t < self.last_t:
@@ -182,12 +184,26 @@ class CostMatcher:
             raise MatchInputError('estimate heading variance is negative')
         return self._mahalanobis_inv(p00, p01, p11), var_h, heading, speed
 
-    def _mahalanobis_inv(self, p00: float, p01: float, p11: float) -> np.ndarray:
-        """``(P + sigma_map^2 I)^-1`` of a position covariance (D5's correction prior)."""
+    def _mahalanobis_inv(self, p00: float, p01: float, p11: float
+                         ) -> tuple[float, float, float]:
+        """``(P + sigma_map^2 I)^-1`` of a position covariance (D5's correction prior): its
+        entries (0, 0), (0, 1) = (1, 0), (1, 1)."""
         s2 = self.p.map_sigma_m ** 2
         a, b, c = p00 + s2, p01, p11 + s2
         det = a * c - b * b
-        return np.array([[c / det, -b / det], [-b / det, a / det]])
+        return c / det, -b / det, a / det
+
+    @staticmethod
+    def _mahalanobis(delta: np.ndarray, P_inv: tuple[float, float, float]
+                     ) -> np.ndarray | float:
+        """``Delta^T P_inv Delta`` per correction (D5's ``eps_p``; ``P_inv`` as
+        :meth:`_mahalanobis_inv` gives it); one correction in plain floats, summed as numpy's
+        einsum sums two (row by row)."""
+        a, b, d = P_inv
+        if len(delta) == 1:
+            dx, dy = delta[0].tolist()
+            return (dx * a * dx + dx * b * dy) + (dy * b * dx + dy * d * dy)
+        return np.einsum('ni,ij,nj->n', delta, np.array([[a, b], [b, d]]), delta)
 
     # ------------------------------------------------------------------ the algorithm
     def _initialize(self, xy: np.ndarray) -> None:
@@ -236,11 +252,11 @@ class CostMatcher:
         b = self._cost.best(corr, c.seg, heading, psi_theta2, use_heading,
                             0.0 if first else p.standstill_switch_cost * (1.0 - w_move))
         cstar, point, seg, reverse, jump = b.cost, b.point, b.seg, b.reverse, b.jump
-        if not first and w_move >= 0.5 and b.left.any():
+        if not first and w_move >= 0.5 and b.any_left:
             cstar, point, seg, reverse, jump = self._add_twins(b)
             corr = xy + c.delta
         if p.psi_p > 0.0:  # the correction's size against the estimate's covariance
-            cstar = cstar + p.psi_p ** 2 * np.einsum('ni,ij,nj->n', c.delta, P_inv, c.delta)
+            cstar = cstar + p.psi_p ** 2 * self._mahalanobis(c.delta, P_inv)
         c.S += weight * cstar  # Eq. 4.7-4.8 (distance-weighted)
         a = p.recent_alpha
         c.recent = cstar.copy() if first else (1.0 - a) * c.recent + a * cstar

@@ -39,10 +39,13 @@ class Best(NamedTuple):
     reverse: np.ndarray  # (N,) driven against the segment's direction
     jump: np.ndarray  # (N,) the segment is not connected to the previous one (eps_c = 1)
     left: np.ndarray  # (N,) the segment is on another way than the previous one
-    own_cost: np.ndarray  # (N,) the best pair on the previous way (inf where none, D13)
-    own_point: np.ndarray  # (N, 2)
-    own_seg: np.ndarray  # (N,)
-    own_reverse: np.ndarray  # (N,)
+    any_left: bool  # left.any()
+    # the best pair on the previous way (D13): C* (N,) (inf where none), point (N, 2),
+    # segment (N,), reverse (N,); None when no candidate left its way (not needed)
+    own_cost: np.ndarray | None
+    own_point: np.ndarray | None
+    own_seg: np.ndarray | None
+    own_reverse: np.ndarray | None
 
 
 class RoadCost:
@@ -75,6 +78,7 @@ class RoadCost:
                                      roadmap.heading, roadmap.oneway.astype(float)])
         self._box = np.column_stack([np.minimum(roadmap.xy0, roadmap.xy1),
                                      np.maximum(roadmap.xy0, roadmap.xy1)])  # (n, 4)
+        self._query = np.empty(1, dtype=object)  # one search box, as the STRtree takes it
 
     def near(self, corr: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
         """The (candidate, segment) pairs whose boxes meet the search box (``search_radius_m``
@@ -86,10 +90,10 @@ class RoadCost:
         tree = self.map.tree
         if len(corr) == 1:
             x, y = corr[0].tolist()
-            return None, tree.query(shapely.box(x - r, y - r, x + r, y + r))
+            return None, self._query_box(x - r, y - r, x + r, y + r)
         lo, hi = corr.min(axis=0).tolist(), corr.max(axis=0).tolist()
         if max(hi[0] - lo[0], hi[1] - lo[1]) <= CLUSTER_SPAN_M:
-            K = tree.query(shapely.box(lo[0] - r, lo[1] - r, hi[0] + r, hi[1] + r))
+            K = self._query_box(lo[0] - r, lo[1] - r, hi[0] + r, hi[1] + r)
             box = self._box[K]  # (M, 4) min x, min y, max x, max y
             low, high = corr - r, corr + r
             meets = ((box[None, :, 0] <= high[:, None, 0]) & (box[None, :, 2] >= low[:, None, 0])
@@ -102,6 +106,12 @@ class RoadCost:
             o = np.argsort(ci, kind='stable')
             ci, K = ci[o], K[o]
         return ci, K
+
+    def _query_box(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+        """The segments whose boxes meet the box, in the STRtree's order (a one-element
+        array query: a scalar query costs shapely an ``np.expand_dims``)."""
+        self._query[0] = shapely.box(x0, y0, x1, y1)
+        return self.map.tree.query(self._query)[1]
 
     def best(self, corr: np.ndarray, prev_seg: np.ndarray, heading: float | None,
              psi_theta2: float, use_heading: bool, switch_cost: float = 0.0) -> Best:
@@ -178,7 +188,7 @@ class RoadCost:
         own_pt[rows] = corr[rows] + eps[first]
         own_seg[rows] = K[first]
         own_rev[rows] = rev[first]
-        return Best(out_c, out_pt, out_seg, out_rev, out_jump, out_left,
+        return Best(out_c, out_pt, out_seg, out_rev, out_jump, out_left, bool(out_left.any()),
                     own_c, own_pt, own_seg, own_rev)
 
     def _reach_of(self, seg: int) -> frozenset:
@@ -204,7 +214,7 @@ class RoadCost:
                             strict=True))
         corr_l, prev_l = corr.tolist(), prev_seg.tolist()
         groups = [pairs_of] if ci is None else self._groups(ci.tolist(), pairs_of, len(corr_l))
-        out, own = [], []
+        out, own, any_left = [], [], False
         for (cx, cy), prev, pairs in zip(corr_l, prev_l, groups, strict=True):
             has_prev = prev >= 0
             prev_way = int(way_id[prev]) if has_prev else None
@@ -237,9 +247,12 @@ class RoadCost:
                     best = (cost, cx + ex, cy + ey, k, rev, jump, has_prev and not same_way)
                 if same_way and (best_own is None or cost < best_own[0]):
                     best_own = (cost, cx + ex, cy + ey, k, rev)
-            out.append(best or (no_road, cx, cy, -1, False, False, False))
+            if best is None:
+                best = (no_road, cx, cy, -1, False, False, False)
+            out.append(best)
             own.append(best_own or (math.inf, cx, cy, -1, False))
-        return self._as_best(out, own)
+            any_left = any_left or best[6]
+        return self._as_best(out, own, any_left)
 
     @staticmethod
     def _groups(ci: list, pairs: list, n: int) -> list[list]:
@@ -250,13 +263,14 @@ class RoadCost:
         return groups
 
     @staticmethod
-    def _as_best(out: list, own: list) -> Best:
+    def _as_best(out: list, own: list, any_left: bool) -> Best:
         """The plain-float loop's per-candidate tuples as the arrays of :class:`Best`."""
-        o = np.array(out, dtype=float).reshape(-1, 7)
-        w = np.array(own, dtype=float).reshape(-1, 5)
+        o = np.array(out, dtype=float)
+        w = np.array(own, dtype=float) if any_left else None
         return Best(o[:, 0], o[:, 1:3], o[:, 3].astype(np.int64), o[:, 4] != 0.0,
-                    o[:, 5] != 0.0, o[:, 6] != 0.0, w[:, 0], w[:, 1:3],
-                    w[:, 3].astype(np.int64), w[:, 4] != 0.0)
+                    o[:, 5] != 0.0, o[:, 6] != 0.0, any_left,
+                    *((w[:, 0], w[:, 1:3], w[:, 3].astype(np.int64), w[:, 4] != 0.0)
+                      if any_left else (None, None, None, None)))
 
     @staticmethod
     def _group_min(ci: np.ndarray, cost: np.ndarray, starts: np.ndarray):
