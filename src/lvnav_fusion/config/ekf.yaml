@@ -126,10 +126,16 @@ ekf_node:
     # ==== Inputs: which sensors the filter fuses (per input: enabled, then fusion.<input>.*) ====
     # a rate gyro is present.
     gyro.enabled: true
-    # heading-rate input: raw gyro volts (geometry_msgs/Vector3Stamped, Eq. 3.3) or
-    # sensor_msgs/Imu angular_velocity.z (CCW+, REP-103); gyro.enabled false: none. one of
-    # volts, imu.
+    # heading-rate input: raw gyro volts (geometry_msgs/Vector3Stamped, Eq. 3.3),
+    # sensor_msgs/Imu angular_velocity (about fusion.gyro.imu_axis, CCW+, REP-103) or a
+    # nav_msgs/Odometry twist.twist.angular.z (a wheel odometry's yaw rate, CCW+; robots
+    # without an IMU); gyro.enabled false: none. one of volts, imu, odometry.
     fusion.gyro.source: volts
+    # noise of the heading-rate input: model (filter.gyro_noise_rms_rad_s) or message (the
+    # Imu angular_velocity_covariance of the axis, the Odometry twist covariance [5][5],
+    # when positive), taken as the spectral density variance x the interval since the
+    # previous sample. one of model, message.
+    fusion.gyro.covariance: model
     # topic of the heading-rate input.
     fusion.gyro.topic: /lvnav/gyro/volts
     # the Imu angular_velocity component that points up (z for REP-103 base_link; a rotated

@@ -30,6 +30,7 @@ ALLOWED = {
     'ros/tf.py': ({'map'}, "'map' the frame name (REP-105)"),
     'nodes/ekf_node.py': ({'gps', 'gyro'}, 'node parameters of inputs (issue 12)'),
     'cli/fuse.py': ({'gps', 'map'}, "the fixes of --gps-until and the report; 'map' the frame"),
+    'cli/fuse_report.py': ({'map'}, "the report's track: estimates in frame 'map'"),
     'analysis/reference_system.py': ({'speed'}, "'speed' the kinematic output (state V)"),
     'analysis/budget/bag.py': ({'gps', 'compass', 'gps_heading', 'odometer'},
                                'SCHEDULE_TOPICS of a recorded drive (the simulator topics)'),

@@ -90,6 +90,7 @@ class NavigationEKF:
         self._pending_dt = 0.0                   # covariance not yet propagated over this
         self._pending_turn = 0.0                 # integral of omega over it (rad)
         self._pending_x: np.ndarray | None = None
+        self._pending_noise = 0.0                # heading noise beyond the model's (rad^2)
 
     @property
     def P(self) -> np.ndarray:
@@ -106,13 +107,15 @@ class NavigationEKF:
         """An opaque copy of the filter state, for :meth:`set_state` (reorder replays);
         cheap: it does not propagate the covariance."""
         return (self.x.copy(), self._P.copy(), self._pending_dt, self._pending_turn,
-                None if self._pending_x is None else self._pending_x.copy())
+                None if self._pending_x is None else self._pending_x.copy(),
+                self._pending_noise)
 
     def set_state(self, state: tuple) -> None:
         """Restore a state saved by :meth:`get_state`."""
-        x, P, dt, turn, px = state
+        x, P, dt, turn, px, *noise = state      # (a 5-tuple: no extra gyro noise pending)
+        noise = noise[0] if noise else 0.0
         self.x, self._P = x.copy(), P.copy()
-        self._pending_dt, self._pending_turn = dt, turn
+        self._pending_dt, self._pending_turn, self._pending_noise = dt, turn, noise
         self._pending_x = None if px is None else px.copy()
 
     def substitute(self, i: int, row: np.ndarray, offset: float) -> None:
@@ -139,8 +142,10 @@ class NavigationEKF:
         self._P = P
 
     # -- time update -------------------------------------------------------------------------
-    def predict(self, omega_meas: float, dt: float) -> None:
-        """Propagate ``dt`` s with the measured heading rate held (rad/s, clockwise +)."""
+    def predict(self, omega_meas: float, dt: float, rate_psd: float | None = None) -> None:
+        """Propagate ``dt`` s with the measured heading rate held (rad/s, clockwise +);
+        ``rate_psd``: its white noise as a spectral density ((rad/s)^2 s, a message's
+        variance times its sample interval) instead of the model's ``sigma_T^2 T``."""
         if not dt > 0.0:
             return
         if not math.isfinite(omega_meas):
@@ -149,6 +154,8 @@ class NavigationEKF:
             self._pending_x = self.x
         self._pending_dt += dt
         self._pending_turn += omega_meas * dt
+        if rate_psd is not None:           # heading variance psd dt, the model's sigma_T^2 T dt
+            self._pending_noise += (rate_psd - self.model.gyro_sample_variance(dt) * dt) * dt
         self.x = self.model.propagate(self.x, omega_meas, dt)
 
     def _propagate_covariance(self) -> None:
@@ -156,12 +163,14 @@ class NavigationEKF:
         if self._pending_x is None or dt <= 0.0:
             return
         omega = self._pending_turn / dt
-        Phi, Q, _ = self.model.transition(self._pending_x, omega, dt)
+        Phi, Q, B = self.model.transition(self._pending_x, omega, dt)
+        if self._pending_noise:            # Q's gyro term is sigma^2(dt) B B^T (Eq. 5.22)
+            Q = Q + (self._pending_noise / (dt * dt)) * (B @ B.T)
         self.P_prior = P = Phi @ self._P @ Phi.T + Q
         self._P = 0.5 * (P + P.T)
         self.x_prior = self.x.copy()
         self._pending_x = None
-        self._pending_dt = self._pending_turn = 0.0
+        self._pending_dt = self._pending_turn = self._pending_noise = 0.0
 
     # -- measurement update -------------------------------------------------------------------
     def update(self, sensor: str, z: np.ndarray | float, R: np.ndarray | None = None,

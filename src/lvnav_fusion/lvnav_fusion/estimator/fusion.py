@@ -94,6 +94,8 @@ class _Aux:
 
     t: float | None = None                 # filter time (s)
     omega: float = 0.0                     # held gyro rate (rad/s)
+    omega_psd: float | None = None         # its noise from the message, (rad/s)^2 s
+    omega_t: float | None = None           # stamp of the last gyro sample
     count: float | None = None             # last odometer count
     count_t: float | None = None
     speed: float | None = None             # last speed (odometer or twist)
@@ -304,8 +306,12 @@ class FusionCore(StartUp, Reordering):
         kind = sensors.kind(meas.kind)
         if kind.exogenous:            # a sample covers the interval ending at its stamp
             aux.omega = float(meas.value[0])
+            aux.omega_psd = (float(meas.cov[0, 0]) * (meas.stamp - aux.omega_t)
+                             if meas.cov is not None and aux.omega_t is not None
+                             and meas.stamp > aux.omega_t else None)   # variance x interval
+            aux.omega_t = meas.stamp
         if aux.initialized:
-            self.ekf.predict(aux.omega, meas.stamp - aux.t)
+            self.ekf.predict(aux.omega, meas.stamp - aux.t, aux.omega_psd)
             aux.t = max(aux.t, meas.stamp)
         if kind.exogenous:
             aux.rate_seen = True

@@ -13,10 +13,13 @@ Readers (each returns the value and the covariance to use, or None for the filte
 - ``imu_angular_velocity``: ``sensor_msgs/Imu`` ``angular_velocity`` rotated into
   ``base_link`` by the input's mount (``fusion.<input>.mount_*_deg``,
   :mod:`lvnav_fusion.ros.mounting`), about the axis the input's ``field_key`` names
-  (CCW+, REP-103); ``angular_velocity_covariance[0] == -1`` (absent) is ``invalid``;
+  (CCW+, REP-103), its variance that axis's of the covariance rotated alike;
+  ``angular_velocity_covariance[0] == -1`` (absent) is ``invalid``;
 - ``joint_position``: ``sensor_msgs/JointState`` ``position`` of the joint the input's
   ``field`` names: a cumulative count modulo 2**32;
 - ``odometry_twist``: ``nav_msgs/Odometry`` ``twist.twist.linear.x`` and its variance;
+- ``odometry_twist_yaw_rate``: ``nav_msgs/Odometry`` ``twist.twist.angular.z`` (a wheel
+  odometry's yaw rate, CCW+) and its variance (``[5][5]``);
 - ``navsat_fix``: ``sensor_msgs/NavSatFix``: ``status.status < 0`` (NO_FIX, UNKNOWN) is
   ``no_fix``, latitude/longitude must be finite and in range, a declared covariance
   finite, symmetric, positive on the diagonal (and its horizontal block positive
@@ -162,11 +165,18 @@ def _imu_angular_velocity(spec: Input, msg: Any, cfg: Mapping[str, Any],
         raise InputRejectedError('invalid', 'imu: angular_velocity marked absent (-1)')
     _check_cov('imu angular velocity', cov3)
     w = msg.angular_velocity
-    base = Mount.from_config(cfg, _prefix(spec)).rate_in_base(w.x, w.y, w.z)  # base_link
+    mount = Mount.from_config(cfg, _prefix(spec))
+    base = mount.rate_in_base(w.x, w.y, w.z)                   # in base_link
     axis = cfg[spec.field_key]
-    rate = float(base['xyz'.index(axis[-1])]) * (-1.0 if axis[0] == '-' else 1.0)
+    i = 'xyz'.index(axis[-1])
+    rate = float(base[i]) * (-1.0 if axis[0] == '-' else 1.0)
     _finite(spec.name, rate)
-    return rate, None
+    if spec.covariance_key is None or cfg[spec.covariance_key] != 'message':
+        return rate, None
+    if not mount.identity:                  # the covariance in base_link axes
+        R = mount.matrix()
+        cov3 = R @ cov3 @ R.T
+    return rate, [[cov3[i, i]]] if _use_message(spec, cfg, cov3[i, i]) else None
 
 
 def _joint_position(spec: Input, msg: Any, cfg: Mapping[str, Any],
@@ -191,6 +201,17 @@ def _odometry_twist(spec: Input, msg: Any, cfg: Mapping[str, Any],
     _check_cov('odometry twist', cov6)
     var = cov6[0, 0]
     return v, [[var]] if _use_message(spec, cfg, var) else None
+
+
+def _odometry_twist_yaw_rate(spec: Input, msg: Any, cfg: Mapping[str, Any],
+                             datum: Datum | None) -> Reading:
+    """A ``nav_msgs/Odometry``'s yaw rate ``twist.twist.angular.z`` (rad/s, CCW+, about
+    its child frame's z, base_link's), variance the twist covariance's ``[5][5]``."""
+    rate = float(msg.twist.twist.angular.z)
+    _finite(spec.name, rate)
+    cov6 = np.asarray(msg.twist.covariance, dtype=float).reshape(6, 6)
+    _check_cov('odometry twist', cov6)
+    return rate, [[cov6[5, 5]]] if _use_message(spec, cfg, cov6[5, 5]) else None
 
 
 def _imu_orientation(spec: Input, msg: Any, cfg: Mapping[str, Any],
@@ -275,6 +296,7 @@ READERS: Mapping[str, Callable[[Input, Any, Mapping[str, Any], Datum | None], Re
     'imu_angular_velocity': _imu_angular_velocity,
     'joint_position': _joint_position,
     'odometry_twist': _odometry_twist,
+    'odometry_twist_yaw_rate': _odometry_twist_yaw_rate,
     'imu_orientation': _imu_orientation,
     'odometry_orientation': _odometry_orientation,
     'navsat_fix': _navsat_fix,

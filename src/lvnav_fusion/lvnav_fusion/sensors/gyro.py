@@ -6,7 +6,13 @@
 - ROS inputs: ``gyro_volts`` (``geometry_msgs/Vector3Stamped`` ``vector.z`` V, converted
   with the nominal scale factor and null voltage, Eq. 3.3) or ``gyro_imu``
   (``sensor_msgs/Imu`` angular velocity about ``fusion.gyro.imu_axis``, CCW+ REP-103,
-  negated to clockwise +); ``fusion.gyro.source`` chooses.
+  negated to clockwise +) or ``gyro_odometry`` (a ``nav_msgs/Odometry``'s
+  ``twist.twist.angular.z``, a wheel odometry's yaw rate, CCW+, negated: robots without an
+  IMU, as robot_localization users feed it); ``fusion.gyro.source`` chooses. Its noise
+  (``fusion.gyro.covariance``): the filter's ``filter.gyro_noise_rms_rad_s`` (``model``)
+  or the message's variance (``message``: the Imu's of the axis, the twist covariance
+  ``[5][5]``), which the prediction takes as the spectral density ``variance x (interval
+  since the previous sample)``, the model's own rule ``sigma_T^2 T``.
 - Filter states: the kinematic ``gyro_bias`` (a random walk, Eq. 5.8, in
   ``filter_model``); reference: the constant bias ``phi_b`` (Eq. 5.45) and the
   second-order Gauss-Markov drift (Eq. 5.46-5.47), group ``rate gyro bias drift``; its
@@ -67,6 +73,11 @@ def _accept(core: Any, meas: Measurement) -> PushResult:
     return PushResult(True)       # the held rate was set before the prediction
 
 
+def _clockwise(rate_ccw: float, cfg: Mapping[str, Any]) -> float:
+    """A REP-103 yaw rate (CCW +) as the thesis's heading rate (clockwise +)."""
+    return -rate_ccw
+
+
 def _source(name: str):
     return lambda cfg: cfg['fusion.gyro.source'] == name
 
@@ -81,8 +92,11 @@ class Gyro(Sensor):
               'fusion.gyro.topic', _source('volts'),
               convert=gyro_rate_from_volts),
         Input('gyro_imu', 'gyro', 'sensor_msgs/msg/Imu', 'imu_angular_velocity',
-              'fusion.gyro.topic', _source('imu'), field_key='fusion.gyro.imu_axis',
-              convert=lambda rate_ccw, cfg: -rate_ccw),        # CCW+ (REP-103) -> clockwise +
+              'fusion.gyro.topic', _source('imu'), covariance_key='fusion.gyro.covariance',
+              field_key='fusion.gyro.imu_axis', convert=_clockwise),
+        Input('gyro_odometry', 'gyro', 'nav_msgs/msg/Odometry', 'odometry_twist_yaw_rate',
+              'fusion.gyro.topic', _source('odometry'),
+              covariance_key='fusion.gyro.covariance', convert=_clockwise),
     )
     ranks = Ranks(reference=2)
 
