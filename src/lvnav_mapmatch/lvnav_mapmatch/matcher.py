@@ -311,17 +311,19 @@ class CostMatcher:
         if len(c) <= 1:
             return
         alive = c.S - c.S.min() <= p.eliminate_margin
-        c.keep(alive)
+        if np.count_nonzero(alive) < len(c):
+            c.keep(alive)
         if p.merge_distance_m > 0.0 and len(c) > 1:
-            order = np.lexsort((np.arange(len(c)), c.S))
-            rank = np.empty(len(c), dtype=np.int64)
-            rank[order] = np.arange(len(c))
             dd = c.delta[:, None, :] - c.delta[None, :, :]
             close = np.einsum('ijk,ijk->ij', dd, dd) < p.merge_distance_m ** 2
             way = np.where(c.seg >= 0, self.map.way_id[np.maximum(c.seg, 0)], -1)
             close &= way[:, None] == way[None, :]  # D13: two roads are two hypotheses
-            better = rank[None, :] < rank[:, None]  # column j is cheaper than row i
-            c.keep(~np.any(close & better, axis=1))
+            if np.count_nonzero(close) > len(c):  # a close pair besides each with itself
+                order = np.lexsort((np.arange(len(c)), c.S))
+                rank = np.empty(len(c), dtype=np.int64)
+                rank[order] = np.arange(len(c))
+                better = rank[None, :] < rank[:, None]  # column j is cheaper than row i
+                c.keep(~np.any(close & better, axis=1))
         if len(c) > p.max_candidates:
             c.keep(np.argsort(c.S, kind='stable')[:int(p.max_candidates)])
 
