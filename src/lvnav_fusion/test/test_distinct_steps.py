@@ -91,7 +91,7 @@ def test_a_piecewise_constant_nominal_has_few_distinct_steps():
     ('turn90-sf5', {'run.duration_s': 300.0, 'trajectory.turn_start_s': 100.0}),
     ('compass-8deg', {**SHORT, 'trajectory.kind': 'wander', 'trajectory.wander_period_s': 20.0}),
 ])
-def test_linearize_per_distinct_transition_equals_the_models_per_step_transition(
+def test_linearize_per_distinct_step_equals_the_models_per_step_propagate_and_transition(
         preset, overrides):
     cfg = load_config(preset=preset, overrides=overrides)
     t = np.arange(0.0, 300.0 + 0.25, 0.5)
@@ -101,6 +101,11 @@ def test_linearize_per_distinct_transition_equals_the_models_per_step_transition
                                 yaw_rate=np.append(np.diff(heading) / 0.5, 0.0))
     lin = linearize(nominal, cfg)
     model = FilterModel.from_config(cfg)
+    x = lin.xbar_f[0]
+    for k in range(1, t.size):                 # the position, integrated step by step
+        x = model.propagate(x, float(nominal.yaw_rate[k - 1]), 0.5)
+        assert np.array_equal(lin.xbar_f[k, :2], x[:2]), f'step {k}: nominal position'
+        x[2:] = lin.xbar_f[k, 2:]
     for k in range(t.size - 1):
         Phi, Q, B = model.transition(lin.xbar_f[k], float(nominal.yaw_rate[k]), 0.5)
         assert np.array_equal(lin.Phi_f[k], Phi) and np.array_equal(lin.Q_f[k], Q)

@@ -77,9 +77,7 @@ def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearizati
     xbar = np.zeros((K, n))
     xbar[:, State.V] = nominal.speed
     xbar[:, State.THETA] = nominal.heading
-    for k in range(1, K):           # nominal position: integrate the nominal motion
-        step = model.propagate(xbar[k - 1], float(nominal.yaw_rate[k - 1]), float(dts[k - 1]))
-        xbar[k, State.PX], xbar[k, State.PY] = step[State.PX], step[State.PY]
+    _integrate_position(model, xbar, nominal.yaw_rate, dts)
     transition_of_step, Phi, Q, B = _transitions(model, xbar, nominal.yaw_rate, dts)
     T = float(np.median(dts))
     H = _Rows(model, nominal, xbar, T)
@@ -88,6 +86,27 @@ def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearizati
         names=model.names, index=dict(model.index), period_s=T, xbar_f=xbar, Phi_f=Phi,
         Q_f=Q, B=B, Psi_f=model.gyro_sample_variance(T), H_f=H, R_f=R,
         P0_f=model.initial_covariance(), transition_of_step=transition_of_step)
+
+
+def _integrate_position(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray,
+                        dts: np.ndarray) -> None:
+    """The nominal position (in place): ``FilterModel.propagate`` of each step, once per
+    distinct state-without-position, rate and ``dt``. The motion does not depend on where
+    the vehicle is: ``propagate`` adds the step's displacement to the position, so the
+    displacement from the origin is the same sum (bit for bit)."""
+    pos = [State.PX, State.PY]
+    start = np.zeros(xbar.shape[1])
+    moves: dict[tuple, tuple[float, float]] = {}
+    for k in range(1, xbar.shape[0]):
+        start[:] = xbar[k - 1]
+        start[pos] = 0.0
+        key = (start.tobytes(), float(yaw_rate[k - 1]), float(dts[k - 1]))
+        move = moves.get(key)
+        if move is None:
+            step = model.propagate(start, key[1], key[2])
+            move = moves[key] = (float(step[State.PX]), float(step[State.PY]))
+        xbar[k, State.PX] = xbar[k - 1, State.PX] + move[0]
+        xbar[k, State.PY] = xbar[k - 1, State.PY] + move[1]
 
 
 def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.ndarray,
