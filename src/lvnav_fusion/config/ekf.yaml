@@ -345,6 +345,13 @@ ekf_node:
     filter.initial.speed_rms_m_s: 1.0
     # filter.map_noise_rms_m. unit m. range [0.0, 100.0]. symbol v_m. thesis Table A.3.
     filter.map_noise_rms_m: 1.0
+    # the filter state the odometer count of an interval is referred to (Eq. 5.28): end =
+    # the state at the end of the counted interval, where a real-time EKF is when the count
+    # arrives (h = V T - a T^2/2; lvnav); start = at its start, as the thesis prints it
+    # (Eq. 3.23; h = V T + a T^2/2; the thesis presets; on a real drive right only with
+    # fusion.odometer.delay_s = the count interval). one of end, start. thesis Section 3.4
+    # (Eq. 3.23), Eq. 5.28, 5.34, 5.62-5.63 (start).
+    filter.odometer_interval_state: end
     # white: the thesis filter, quantization white per interval with RMS
     # filter.odometer_quantization_noise_fraction S_o; phase: the filter carries the pulse
     # phase (state odo_phase, the distance past the last pulse at the last count, uniform with

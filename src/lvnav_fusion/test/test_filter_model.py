@@ -169,19 +169,22 @@ def test_gps_measurement_adds_lambda_for_stand_alone_and_lambda_plus_xi_for_dgps
 
 
 def test_odometer_distance_follows_eq_5_28_sign_of_scale_factor_bias():
-    model = _model()
-    x = np.zeros(model.n)
-    x[2], x[3] = 10.0, 0.2
-    x[model.index['odo_sf_bias']] = 0.001
-    N = 25.0
-    h, H = model.measure('odometer', x, pulses=N, interval_s=0.5)
-    expected = 10.0 * 0.5 - 0.5 * 0.2 * 0.25 - 0.001 * N - 9.0e-5 * 10.0 * N
-    assert h[0] == pytest.approx(expected)
-    np.testing.assert_allclose(H @ x, h)
+    # the state at the end of the counted interval (lvnav's EKF row), or at its start as
+    # Eq. 3.23 / 5.28 print it (the thesis presets): only the sign of a T^2/2 differs
+    for where, sign in (('end', -1.0), ('start', 1.0)):
+        model = _model(**{'filter.odometer_interval_state': where})
+        x = np.zeros(model.n)
+        x[2], x[3] = 10.0, 0.2
+        x[model.index['odo_sf_bias']] = 0.001
+        N = 25.0
+        h, H = model.measure('odometer', x, pulses=N, interval_s=0.5)
+        expected = 10.0 * 0.5 + sign * 0.5 * 0.2 * 0.25 - 0.001 * N - 9.0e-5 * 10.0 * N
+        assert h[0] == pytest.approx(expected), where
+        np.testing.assert_allclose(H @ x, h)
 
 
 def test_odometer_bias_terms_use_the_count_the_state_predicts_when_none_is_given():
-    model = _model()
+    model = _model(**{'filter.odometer_interval_state': 'end'})
     x = np.zeros(model.n)
     x[2], x[3] = 10.0, 0.2
     x[model.index['odo_sf_bias']] = 0.001

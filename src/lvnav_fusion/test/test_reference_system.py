@@ -84,7 +84,8 @@ def test_phase_filter_budget_sums_and_beats_the_white_filter_on_speed():
     # the reference counts pulses (exact quantization); the filter that carries the phase
     # is the better match, so its speed error is smaller; cross-track does not change
     short = {'run.duration_s': 600.0, 'gps.outages': [[400.0, 600.0]],
-             'analysis.odometer_quantization': 'exact'}
+             'analysis.odometer_quantization': 'exact',      # lvnav's models: its EKF row
+             'filter.odometer_interval_state': 'end'}
     white = compute('sa-off', short)
     phase = compute('sa-off', {**short, 'filter.odometer_quantization_model': 'phase'})
     res = phase.result

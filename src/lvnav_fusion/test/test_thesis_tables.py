@@ -3,8 +3,9 @@
 Tables whose numbers are given (6.1, 6.2, 6.5) are pinned to the printed values; the
 tables whose numbers are withheld (6.3, 6.4, 6.6-6.11) are checked against every
 qualitative statement the text makes about them, one test per statement. The presets
-run the thesis's own models: the schema's reading of the gyro entries of Tables A.1-A.3
-and Table A.6's white odometer quantization (docs/validation.md gives every candidate
+run the thesis's own models: the schema's reading of the gyro entries of Tables A.1-A.3,
+Table A.6's white odometer quantization and Eq. 5.28's odometer row as printed
+(``filter.odometer_interval_state: start``) (docs/validation.md gives every candidate
 reading and lvnav's alternatives beside these). Steady state is t = 1299.5 s, the last
 step before the outage at 1300 s; the end of the outage 1500 s.
 """
@@ -325,9 +326,23 @@ def test_table_6_11_quantization_share_of_speed_grows_with_coarser_resolution():
         speed = _states(compute(p, {'run.duration_s': 1300.0}))['speed']
         share.append(_pct(speed, 'odometer quantization noise'))
     assert share[0] < share[1] < share[2]
-    assert share[2] > 90.0                                      # dominates at 20 cm/pulse
-    # the thesis: "nearly insignificant" at 1 cm/pulse; ours is 14 % (docs/validation.md)
-    assert share[0] == pytest.approx(14.1, abs=1.0)
+    assert share[2] > 90.0                    # "dominates the total error" at 20 cm (93.3 %)
+    assert share[0] < 5.0                     # "nearly insignificant" at 1 cm/pulse (3.6 %)
+
+
+def test_table_6_11_statement_holds_with_the_thesis_odometer_row_only_and_only_speed_moves():
+    # Eq. 3.23 / 5.28 as printed refer the count of the T s after sample k to the state at
+    # k (+a T^2/2), so the speed at k lies between two counts; lvnav's EKF row (the state
+    # at the end of the counted interval, -a T^2/2) extrapolates it half an interval past
+    # the last count, and quantization keeps 14 % at 1 cm/pulse (docs/validation.md).
+    short = {'run.duration_s': 1300.0}
+    start = _states(compute('odometer-1cm', short))
+    end = _states(compute('odometer-1cm', {**short, 'filter.odometer_interval_state': 'end'}))
+    assert _pct(end['speed'], 'odometer quantization noise') == pytest.approx(14.1, abs=1.0)
+    assert start['speed']['rms'] < end['speed']['rms']
+    assert start['speed']['filter_mean_square'] < 0.2 * end['speed']['filter_mean_square']
+    for k in ('along_track', 'odometer_scale_factor_bias', 'cross_track', 'heading'):
+        assert start[k]['rms'] == pytest.approx(end[k]['rms'], rel=1e-3), k
 
 
 def test_figure_6_12_finer_resolution_slows_the_dgps_along_track_growth_somewhat():

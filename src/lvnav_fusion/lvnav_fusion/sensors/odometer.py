@@ -3,14 +3,16 @@
 - Record ``odometer``: ``[count]`` pulses, the cumulative count modulo 2**32, differenced
   over the filter period ``run.filter_period_s``: distance ``S_o N`` over ``T_odo`` s,
   ``h = V T - a T^2 / 2 - S_b N - K_S_b V N`` (Eq. 5.28 with the state at the *end* of
-  the interval, so ``-a T^2/2``; the sign of ``S_b N`` as Eq. 5.28, which follows Eq.
-  3.21). ``N`` in the bias terms is the count the state predicts when ``pulses=None``
-  (the EKF smooths the pulse rate instead: the counted ``N`` carries the quantization
-  error that is the innovation's noise). R = ``(filter.odometer_quantization_noise_fraction
-  S_o)^2`` (``white``, the thesis), or with ``filter.odometer_quantization_model: phase``
-  the filter carries the pulse phase ``odo_phase`` (``d_k-1``, Section 3.4, Eq. 3.22): R
-  is one phase's variance ``S_o^2/12`` and after a count the state becomes this count's
-  ``d_k`` (:func:`phase_after_count`; the sensitivity analysis substitutes the same).
+  the interval, so ``-a T^2/2``; with ``filter.odometer_interval_state: start``, the
+  thesis presets, at its start as Eq. 3.23 and 5.28 print it, ``+a T^2/2``; the sign of
+  ``S_b N`` as Eq. 5.28, which follows Eq. 3.21). ``N`` in the bias terms is the count
+  the state predicts when ``pulses=None`` (the EKF smooths the pulse rate instead: the
+  counted ``N`` carries the quantization error that is the innovation's noise).
+  R = ``(filter.odometer_quantization_noise_fraction S_o)^2`` (``white``, the thesis),
+  or with ``filter.odometer_quantization_model: phase`` the filter carries the pulse
+  phase ``odo_phase`` (``d_k-1``, Section 3.4, Eq. 3.22): R is one phase's variance
+  ``S_o^2/12`` and after a count the state becomes this count's ``d_k``
+  (:func:`phase_after_count`; the sensitivity analysis substitutes the same).
 - Record ``speed``: a wheel-odometry speed (``nav_msgs/Odometry`` twist), the odometer
   model divided by ``T`` with ``N = V T / S_o``: ``V - (S_b + K_S_b V) V / S_o``;
   R = ``filter.speed_noise_rms_m_s^2`` or the message's (``fusion.speed.covariance``).
@@ -60,6 +62,7 @@ class OdometerParams:
     speed_rate_s: float         # K_S_b of the filter
     noise_m: float              # RMS quantization noise of one interval (filter)
     phase: bool                 # the filter carries the pulse phase
+    state_at_start: bool        # the count is referred to the state at its interval's start
     speed_noise_m_s: float
     sf_bias_tau_s: float
     sf_bias_rms_m: float
@@ -75,6 +78,7 @@ class OdometerParams:
             noise_m=(math.sqrt(pulse_phase_variance_m2(S_o)) if phase else
                      cfg['filter.odometer_quantization_noise_fraction'] * S_o),
             phase=phase, speed_noise_m_s=cfg['filter.speed_noise_rms_m_s'],
+            state_at_start=cfg['filter.odometer_interval_state'] == 'start',
             sf_bias_tau_s=cfg['filter.odometer_scale_factor_bias_time_constant_s'],
             sf_bias_rms_m=cfg['filter.odometer_scale_factor_bias_rms_fraction'] * S_o,
             sf_bias_initial_rms_m=(
@@ -106,14 +110,17 @@ def _measure_distance(model: Any, x: np.ndarray, *, pulses: float | None = 0.0,
     # (V T - a T^2/2) / S_o, not the counted one, whose quantization error is the
     # innovation's own noise (the counted N correlates gain and innovation and biases
     # S_b). At the nominal state both equal the nominal V T / S_o that the linearization
-    # (Eq. 5.34) uses.
+    # (Eq. 5.34) uses. The state is at the end of the counted interval (-a T^2/2), or,
+    # filter.odometer_interval_state: start, at its start as Eq. 3.23 and 5.28 print it
+    # (+a T^2/2: the count of the T seconds after sample k; the thesis presets).
+    half_T2 = (0.5 if p.state_at_start else -0.5) * T * T
     if pulses is None:
-        N = (float(x[State.V]) * T - 0.5 * float(x[State.A]) * T * T) / p.scale_m
+        N = (float(x[State.V]) * T + half_T2 * float(x[State.A])) / p.scale_m
     else:
         N = float(pulses)
     H = np.zeros((1, model.n))
     H[0, State.V] = T - p.speed_rate_s * N
-    H[0, State.A] = -0.5 * T * T
+    H[0, State.A] = half_T2
     if 'odo_sf_bias' in idx:
         H[0, idx['odo_sf_bias']] = -N
     if p.phase:                                 # + d_k-1 (- d_k is the noise)
