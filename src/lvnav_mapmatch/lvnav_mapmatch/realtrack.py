@@ -6,7 +6,7 @@ or osmnx GraphML, :func:`lvnav_mapmatch.graphml.load_any_map`):
 - **lvnav**: the track is fused by the constant-velocity filter of ``lvnav mapmatch``
   (a recorded track has no gyro or odometer) and matched causally, one fix at a time, on
   the map cut into 20 m segments; a fix counts as matched when the matcher is locked.
-  Its fixes/s include the filter.
+  Its fixes/s include the filter, not the matcher's construction (``prepare_s``).
 - **baselines** (:mod:`lvnav_mapmatch.hmm`): the raw fixes, the whole track at once
   (offline), on the map as OSM draws it; fixes/s exclude the map conversion
   (``prepare_s``, reported).
@@ -134,9 +134,13 @@ def _within_share(a, b, tol: float) -> float | None:
 
 
 def _lvnav(roadmap: RoadMap, track, fix_sigma_m: float, params: MatcherParams | None):
+    """Our matches; the matcher's construction (its connectivity table, once per map) is
+    ``prepare_s`` as the baselines' map conversion is theirs; the filter is timed."""
+    t0 = time.perf_counter()
+    matcher = CostMatcher(roadmap, params or MatcherParams(default_position_sigma_m=fix_sigma_m))
+    prepare_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     ests = fuse_track(track, roadmap.datum, fix_sigma_m=fix_sigma_m)
-    matcher = CostMatcher(roadmap, params or MatcherParams(default_position_sigma_m=fix_sigma_m))
     segs, pts = [], []
     for e in ests:
         try:
@@ -146,7 +150,7 @@ def _lvnav(roadmap: RoadMap, track, fix_sigma_m: float, params: MatcherParams | 
         ok = m is not None and m.locked
         segs.append(m.segment if ok else None)
         pts.append(m.xy if ok else None)
-    return segs, pts, time.perf_counter() - t0, 0.0
+    return segs, pts, time.perf_counter() - t0, prepare_s
 
 
 def evaluate_real(map_path, track_path, truth_path=None, fix_sigma_m: float = 10.0,

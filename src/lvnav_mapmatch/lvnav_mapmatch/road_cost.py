@@ -78,7 +78,6 @@ class RoadCost:
                                      roadmap.heading, roadmap.oneway.astype(float)])
         self._box = np.column_stack([np.minimum(roadmap.xy0, roadmap.xy1),
                                      np.maximum(roadmap.xy0, roadmap.xy1)])  # (n, 4)
-        self._query = np.empty(1, dtype=object)  # one search box, as the STRtree takes it
 
     def near(self, corr: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
         """The (candidate, segment) pairs whose boxes meet the search box (``search_radius_m``
@@ -110,8 +109,9 @@ class RoadCost:
     def _query_box(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
         """The segments whose boxes meet the box, in the STRtree's order (a one-element
         array query: a scalar query costs shapely an ``np.expand_dims``)."""
-        self._query[0] = shapely.box(x0, y0, x1, y1)
-        return self.map.tree.query(self._query)[1]
+        query = np.empty(1, dtype=object)
+        query[0] = shapely.box(x0, y0, x1, y1)
+        return self.map.tree.query(query)[1]
 
     def best(self, corr: np.ndarray, prev_seg: np.ndarray, heading: float | None,
              psi_theta2: float, use_heading: bool, switch_cost: float = 0.0) -> Best:
