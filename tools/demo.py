@@ -34,6 +34,10 @@ ROOT = Path(__file__).resolve().parent.parent
 #: information; ekf_node publishes 20-30 estimates per second of data, more than the
 #: matcher keeps up with at 10x real time (docs/demo.md, "Closing the loop").
 MATCH_PERIOD_S = 0.5
+#: ... and only the newest estimates matter to it: a short keep-last queue drops the
+#: backlog of a starved matcher in DDS (counted ``dropped``) instead of working it off
+#: seconds late (with 1000: pose lag p50 2.9 s, max 12.7 s of sim time, load 10-12).
+MATCH_QUEUE_DEPTH = 10
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
@@ -104,7 +108,8 @@ def run_drive(cfg_file: Path, duration_s: float, bag_dir: Path, logs: Path,
                 *common, '-p', f'map_file:={map_file}',
                 '-p', f'datum_lat_deg:={cfg["datum.latitude_deg"]}',
                 '-p', f'datum_lon_deg:={cfg["datum.longitude_deg"]}',
-                '-p', f'match_period_s:={MATCH_PERIOD_S}'],
+                '-p', f'match_period_s:={MATCH_PERIOD_S}',
+                '-p', f'queue_depth:={MATCH_QUEUE_DEPTH}'],
                 log_path=logs / 'mapmatch_node.log')
         listeners = list(procs)
         if not wait_until(lambda: watcher.has_nodes(listeners), 30.0, spin=watcher.spin):

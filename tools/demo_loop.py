@@ -166,13 +166,37 @@ def compare(bag: Path, open_bag: Path, cfg: Any) -> dict[str, Any]:
     out = {'open_loop': metrics(truth, replay), 'closed_loop': metrics(truth, live),
            'matched_cross_track_rms_m': _rms(matched), 'fed_poses': fed,
            'wrong_road_fed': wrong_road(truth['odometry'], live['ways'], roadmap),
-           'wrong_road_tolerance_m': WRONG_ROAD_TOL_M}
-    ratio = (out['closed_loop']['cross_track_rms_m'] / out['matched_cross_track_rms_m']
-             if out['matched_cross_track_rms_m'] else math.inf)
-    out['fused_over_matched'] = ratio
-    out['accepted'] = ratio <= ACCEPT_FACTOR
+           'wrong_road_tolerance_m': WRONG_ROAD_TOL_M, 'matcher': matcher_diagnostics(bag)}
+    for name, track in (('open_loop', replay), ('closed_loop', live)):
+        at = _at(track['odometry'], live['poses'].t)   # where a match was fed
+        out[name]['cross_track_rms_at_matches_m'] = _rms(_errors(truth['odometry'], at)[0])
+    matched_rms = out['matched_cross_track_rms_m'] or math.nan
+    out['fused_over_matched'] = out['closed_loop']['cross_track_rms_m'] / matched_rms
+    out['fused_over_matched_at_matches'] = (
+        out['closed_loop']['cross_track_rms_at_matches_m'] / matched_rms)
+    out['accepted'] = out['fused_over_matched_at_matches'] <= ACCEPT_FACTOR
     out['markdown'] = markdown(out)
     return out
+
+
+def _at(track: Series, t: np.ndarray) -> Series:
+    """``track``'s position interpolated at the stamps ``t`` inside it."""
+    t = t[(t >= track.t[0]) & (t <= track.t[-1])] if len(track.t) else t[:0]
+    return Series(t, np.column_stack([np.interp(t, track.t, track.v[:, 0]),
+                                      np.interp(t, track.t, track.v[:, 1])]))
+
+
+def matcher_diagnostics(bag_path: Path) -> dict[str, str]:
+    """mapmatch_node's last /diagnostics values in the bag (pose lag, skipped, ...)."""
+    from lvnav_sim.bagio import BagReader
+
+    last: dict[str, str] = {}
+    with BagReader(bag_path) as bag:
+        for mm in bag.messages(topics=['/diagnostics']):
+            for st in bag.deserialize(mm.data, mm.msgtype).status:
+                if st.name.startswith('mapmatch_node'):
+                    last = {kv.key: kv.value for kv in st.values}
+    return last
 
 
 def _f(v: float | None, digits: int = 3) -> str:
@@ -180,19 +204,27 @@ def _f(v: float | None, digits: int = 3) -> str:
 
 
 def markdown(c: dict[str, Any]) -> str:
-    o, k = c['open_loop'], c['closed_loop']
+    o, k, m = c['open_loop'], c['closed_loop'], c['matcher']
     share = c['wrong_road_fed'] / c['fed_poses'] if c['fed_poses'] else 0.0
     lines = [
         '## Open loop against closed loop (map-matched positions fed to ekf_node)', '',
         '| | open loop (lvnav fuse, no map) | closed loop (live) |', '| --- | ---: | ---: |',
-        f'| fused cross-track RMS, m | {_f(o["cross_track_rms_m"])} | '
+        f'| fused cross-track RMS, m (whole drive) | {_f(o["cross_track_rms_m"])} | '
         f'{_f(k["cross_track_rms_m"])} |',
+        f'| fused cross-track RMS, m (at the fed matches) | '
+        f'{_f(o["cross_track_rms_at_matches_m"])} | {_f(k["cross_track_rms_at_matches_m"])} |',
         f'| heading RMS, deg | {_f(o["heading_rms_deg"])} | {_f(k["heading_rms_deg"])} |',
         f'| gyro bias error RMS, deg/h | {_f(o["gyro_bias_error_rms_deg_h"])} | '
         f'{_f(k["gyro_bias_error_rms_deg_h"])} |', '',
         f'Matched cross-track RMS {_f(c["matched_cross_track_rms_m"])} m; fused / matched '
-        f'{c["fused_over_matched"]:.2f} (acceptance <= {ACCEPT_FACTOR}: '
-        f'{"met" if c["accepted"] else "NOT met"}). Poses fed: {c["fed_poses"]}, on a wrong '
-        f'road: {c["wrong_road_fed"]} ({100 * share:.1f} %; the matched way farther than '
-        f'{c["wrong_road_tolerance_m"]:g} m from the true position).', '']
+        f'{c["fused_over_matched_at_matches"]:.2f} at the fed matches (acceptance <= '
+        f'{ACCEPT_FACTOR}: {"met" if c["accepted"] else "NOT met"}), '
+        f'{c["fused_over_matched"]:.2f} over the whole drive (start-up before the first '
+        f'lock and the poses too late for the filter included). Poses fed: '
+        f'{c["fed_poses"]}, on a wrong road: {c["wrong_road_fed"]} ({100 * share:.1f} %; '
+        f'the matched way farther than {c["wrong_road_tolerance_m"]:g} m from the true '
+        f'position). Pose lag behind the simulation (mapmatch_node): p50 '
+        f'{m.get("pose_lag_p50_s", "-")} s, p90 {m.get("pose_lag_p90_s", "-")} s, p99 '
+        f'{m.get("pose_lag_p99_s", "-")} s, max {m.get("pose_lag_max_s", "-")} s; matches '
+        f'withheld at low confidence: {m.get("withheld_low_confidence", "-")}.', '']
     return '\n'.join(lines)

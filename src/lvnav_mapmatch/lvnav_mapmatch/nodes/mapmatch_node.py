@@ -19,7 +19,10 @@ centre, which must then equal the fusion's datum), ``max_segment_length_m``,
 subscription's keep-last depth: a burst that fits is not lost), ``match_period_s`` (data
 seconds: an estimate less than this after the last one taken is skipped, counted
 ``skipped``; ``ekf_node`` publishes after every input, 20-30 per second of data, more
-than a matcher at 10x real time keeps up with; 0: every one), ``min_confidence``, every
+than a matcher at 10x real time keeps up with; 0: every one), ``min_confidence``. On
+``/diagnostics`` also ``pose_lag_p50_s``/``p90``/``p99`` (last 1000 poses) and
+``pose_lag_max_s``: the node clock at publishing minus the pose's stamp (on sim time:
+how far behind the simulation the pose comes). Every
 :class:`~lvnav_mapmatch.matcher.MatcherParams` field and every
 :class:`~lvnav_mapmatch.ros.input_gate.GateParams` field under its own name (``lam`` is
 lambda of Eq. 4.11-4.13).
@@ -40,9 +43,10 @@ import math
 import struct
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import fields
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
@@ -106,6 +110,8 @@ class MapMatchNode(Node):
         self.taken_t = -math.inf           # stamp of the last estimate taken (s)
         self.skipped = 0
         self.withheld = 0
+        self.lag_s: deque[float] = deque(maxlen=1000)   # node clock - pose stamp, s
+        self.lag_max_s = 0.0
         self._load()
         conf = float(self.get_parameter('min_confidence').value)
         if math.isnan(conf):
@@ -215,6 +221,10 @@ class MapMatchNode(Node):
             fill_pose_with_covariance(out, match)
             self.pose_pub.publish(out)
             self.published += 1
+            now = self._now_s()
+            if now > 0:
+                self.lag_s.append(now - t)
+                self.lag_max_s = max(self.lag_max_s, now - t)
             self.way_pub.publish(String(data=json.dumps({
                 'stamp_s': stamp_seconds(msg.header.stamp), 'way_id': match.way_id,
                 'name': self.names.get(match.way_id, ''),
@@ -280,8 +290,13 @@ class MapMatchNode(Node):
         kv = {'accepted': self.accepted, 'rejected': sum(self.rejected.values()),
               'dropped': self.gaps.lost, 'published_poses': self.published,
               'skipped': self.skipped, 'withheld_low_confidence': self.withheld,
+              'pose_lag_max_s': round(self.lag_max_s, 3),
               'restarts': self.gate.n_restarts}
         kv.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
+        if self.lag_s:
+            lag = np.percentile(np.array(self.lag_s), [50, 90, 99])
+            kv.update({f'pose_lag_p{q}_s': round(float(v), 3)
+                       for q, v in zip((50, 90, 99), lag, strict=True)})
         if self.last is not None:
             kv.update({'locked': self.last.locked, 'confidence': round(self.last.confidence, 4),
                        'candidates': self.last.n_candidates,

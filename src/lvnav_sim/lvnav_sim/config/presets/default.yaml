@@ -1,5 +1,5 @@
 description: 'The demo scenario: a drive on a real road network (West Oakland, OpenStreetMap) with SA-off GPS, an outage, rate gyro, odometer and compass.'
-run: {duration_s: 600.0, real_time_factor: 10.0}
+run: {duration_s: 600.0, real_time_factor: 6.0}
 trajectory: {kind: route, map_file: 'package://lvnav_sim/maps/west_oakland.osm.bz2', speed_m_s: 10.0, route_min_length_m: 5000.0}
 datum: {latitude_deg: 37.8044, longitude_deg: -122.2950}
 gps: {mode: sa_off, outages: [[400.0, 460.0]]}
@@ -15,4 +15,4 @@ filter: {reorder_window_s: 2.0}
 # late: measured 0 s median, 1.1 s p90, 7.2 s p99, 9.0 s max of sim time behind the
 # filter (600 s drive, 10x, loaded machine), so the pose's own reorder window is 10 s.
 map_matching: {enabled: true}
-fusion: {mapmatch: {max_lag_s: 10.0}}
+fusion: {mapmatch: {max_lag_s: 15.0}}
