@@ -99,6 +99,7 @@ def husky_wheels_only(tmp_path_factory):
     return fuse_bag(HUSKY, out, _cfg())
 
 
+@pytest.mark.slow
 def test_the_husky_without_its_imu_follows_the_fixes_on_the_wheel_yaw_rate(husky_wheels_only):
     report = husky_wheels_only
     gyro = report['counts']['gyro']
@@ -107,6 +108,7 @@ def test_the_husky_without_its_imu_follows_the_fixes_on_the_wheel_yaw_rate(husky
     assert report['rms_distance_to_fixes_m'] < 3.0, report['rms_distance_to_fixes_m']
 
 
+@pytest.mark.slow
 def test_the_husky_without_imu_or_fixes_dead_reckons_on_the_wheels(tmp_path):
     report = fuse_bag(HUSKY, tmp_path / 'dr', _cfg(), inputs=['gyro', 'speed'])
     x, y = report['final_position_m']
@@ -160,6 +162,7 @@ def _stamp(msg):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_ekf_node_on_the_husky_topics_without_imu_is_lvnav_fuse(ros_context, tmp_path):
     estimates, counts, log = _node_run(ros_context, tmp_path)
     gyro = counts['gyro']

@@ -10,6 +10,12 @@ description: >-
   wheel odometry, not the thesis's (Tables A.1-A.3 describe a 1997 car).
 gyro: {enabled: true}
 odometer: {enabled: true, nominal_scale_factor_m_per_pulse: 0.2}
+# GPS bias states: the thesis's DGPS model (two first-order Gauss-Markov per axis, Tables
+# A.1/A.2: tau 321 s and 3 h), with the receiver's covariance (0.8-1.7 m) as R. Measured on
+# this bag (docs/validation.md, "The NIS, investigated"): white ~0.11 m plus a second-order
+# Gauss-Markov error, beta 0.185 1/s, psd 0.072 m^2/s^3 (gps.mode sa_off); it whitens the
+# innovations but leaves the NIS outside its bounds and gates more fixes, so it is not
+# the default here. The twist speed's white noise is ~0.015 m/s (the message says 0.032).
 gps: {enabled: true, mode: dgps}
 compass: {enabled: false, rate_hz: 30.0}
 gps_heading: {enabled: false}

@@ -1,0 +1,119 @@
+"""The Husky bag's own noise figures behind docs/validation.md "The NIS, investigated"
+(issue 12, item 4), measured from the bag without the filter's innovations, so that the
+documented numbers are reproduced and can be checked:
+
+- the twist speed's white noise (Allan deviation at tau_0 = 0.1 s) is about half the
+  sigma its message covariance says (0.0154 against 0.032 m/s);
+- the fixes' error (fix minus the wheel speed integrated along the fused heading) is
+  almost all time-correlated: its half structure function at 0.4 s is ~0.02 m^2 (white
+  part ~0.11 m, not the receiver's 0.8 m), and white noise plus a second-order
+  Gauss-Markov fits it (lags to 30 s) far better than white plus a first-order one."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+from test_fuse_startup import HUSKY, HUSKY_CONFIG
+
+from lvnav_fusion.cli.fuse import fuse_bag
+from lvnav_sim import bagio
+from lvnav_sim.config import load_config
+from lvnav_sim.frames import enu_from_geodetic
+
+pytestmark = pytest.mark.slow        # one pass over the 395 s bag
+
+LAGS_S = (0.4, 0.8, 1.2, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0)
+
+
+def _stamp(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _series(bag_path, topic, read):
+    with bagio.BagReader(bag_path) as bag:
+        return np.array([(_stamp(msg), *read(msg)) for m in bag.messages(topics=[topic])
+                         if (msg := bag.deserialize(m.data, m.msgtype)) is not None])
+
+
+@pytest.fixture(scope='module')
+def husky(tmp_path_factory):
+    speed = _series(HUSKY, '/husky_velocity_controller/odom',
+                    lambda o: (o.twist.twist.linear.x, o.twist.covariance[0]))
+    fix = _series(HUSKY, '/fix', lambda f: (f.latitude, f.longitude, f.altitude))
+    out = tmp_path_factory.mktemp('husky_noise') / 'fused'
+    fuse_bag(HUSKY, out, load_config(None, file=HUSKY_CONFIG))
+    fused = _series(out, '/lvnav/fusion/odometry', lambda o: (
+        o.header.frame_id == 'map',
+        2 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w)))
+    return speed, fix, fused[fused[:, 1] > 0][:, [0, 2]]
+
+
+def _allan_deviation(x, m):
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    mean = (c[m:] - c[:-m]) / m
+    return math.sqrt(0.5 * np.mean((mean[m:] - mean[:-m]) ** 2))
+
+
+def test_the_twist_speeds_white_noise_is_half_what_its_covariance_says(husky):
+    speed, _, _ = husky
+    assert np.all(speed[:, 2] == 0.001)                       # one constant of the driver
+    white = _allan_deviation(speed[:, 1], 1)                  # tau_0 = 0.1 s
+    assert white == pytest.approx(0.0154, abs=0.001)
+    assert white < 0.55 * math.sqrt(0.001)
+    assert _allan_deviation(speed[:, 1], 5) > 1.5 * white     # 0.5 s: the robot's motion
+
+
+def _fix_error(husky):
+    """Per axis, fix minus the wheel speed integrated along the fused heading."""
+    speed, fix, fused = husky
+    enu = np.asarray(enu_from_geodetic(fix[:, 1], fix[:, 2], fix[:, 3], *fix[0, 1:4]))
+    t, yaw = fused[:, 0], np.unwrap(fused[:, 1])
+    v = np.interp(t, speed[:, 0], speed[:, 1])
+    step = lambda f: 0.5 * (v[1:] * f(yaw[1:]) + v[:-1] * f(yaw[:-1])) * np.diff(t)  # noqa: E731
+    x = np.concatenate([[0.0], np.cumsum(step(np.cos))])
+    y = np.concatenate([[0.0], np.cumsum(step(np.sin))])
+    keep = (fix[:, 0] > t[0]) & (fix[:, 0] < t[-1])
+    tf = fix[keep, 0]
+    return tf, (enu[keep, 0] - np.interp(tf, t, x), enu[keep, 1] - np.interp(tf, t, y))
+
+
+def _half_structure(tf, e):
+    dt = np.median(np.diff(tf))
+    lags, values = [], []
+    for lag in LAGS_S:
+        k = max(1, round(lag / dt))
+        lags.append(k * dt)
+        values.append(0.5 * np.mean((e[k:] - e[:-k]) ** 2))
+    return np.array(lags), np.array(values)
+
+
+def _fit(lags, values, model):
+    res = least_squares(lambda p: (model(p, lags) - values) / values, [0.1, 1.5, 0.05],
+                        bounds=([0.0, 0.0, 1e-4], [2.0, 10.0, 10.0]))
+    return res.x, float(np.sqrt(np.mean(res.fun ** 2)))
+
+
+def _first_order(p, lag):
+    return p[0] ** 2 + p[1] ** 2 * (1 - np.exp(-p[2] * lag))
+
+
+def _second_order(p, lag):
+    return p[0] ** 2 + p[1] ** 2 * (1 - np.exp(-p[2] * lag) * (1 + p[2] * lag))
+
+
+def test_the_fix_error_is_time_correlated_a_second_order_gauss_markov(husky):
+    tf, errors = _fix_error(husky)
+    betas, psds = [], []
+    for e in errors:                                    # east, north
+        lags, values = _half_structure(tf, e)
+        assert values[0] < 0.025                        # at 0.4 s: white part ~0.1 m
+        assert values[-1] > 100 * values[0]             # at 30 s: correlated
+        _, misfit_1 = _fit(lags, values, _first_order)
+        (sigma_w, sigma, beta), misfit_2 = _fit(lags, values, _second_order)
+        assert misfit_2 < 0.1 < 0.3 < misfit_1, (misfit_1, misfit_2)
+        assert 0.08 < sigma_w < 0.14
+        betas.append(beta)
+        psds.append(4 * beta ** 3 * sigma ** 2)
+    assert np.mean(betas) == pytest.approx(0.185, abs=0.01)     # validation.md's values
+    assert np.mean(psds) == pytest.approx(0.072, abs=0.008)
