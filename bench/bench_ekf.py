@@ -4,6 +4,12 @@
   exact Phi/Q) + one gated GPS update (Joseph form), on the 11-state SA-on baseline.
   Baseline: ``filterpy.kalman.ExtendedKalmanFilter`` running the same matrices
   (``predict`` + ``update``, no gate), measured here. Aim: 20,000 cycles/s.
+- ``montecarlo_sa_off_100``: ``lvnav montecarlo --preset sa-off --runs 100`` (the
+  default: both filters, one process, 1500 s runs, the budget included), the EKF
+  vectorized over the runs (``montecarlo.batch_fusion``). Aim (issue 15): under 20 s.
+  ``montecarlo_ekf_batched_vs_looped``: the EKF part alone (simulation and the odometer
+  model included) over the same 20 seeds, batched against one filter after the other,
+  in this process; the two agree to 1e-9 (checked here, ``max_difference``).
 - ``ekf_offline_hour``: ``FusionCore`` over a simulated one-hour thesis baseline drive
   (gyro and odometer 10 Hz, GPS 2 Hz, outage 1300-1500 s; 79k records), the simulation
   itself not timed. Aim: under 3 s.
@@ -88,6 +94,34 @@ def _offline_hour() -> tuple[float, int]:
         core.push(r)
     core.flush()
     return time.perf_counter() - t0, len(records)
+
+
+def _montecarlo() -> dict[str, dict]:
+    """The 100-run sa-off Monte Carlo (batched) and its EKF batched vs looped."""
+    from lvnav_fusion.montecarlo import budget_check as mc
+
+    t0 = time.perf_counter()
+    res = mc.compare('sa-off', 100)
+    total = time.perf_counter() - t0
+    passed = sum(c['pass'] for c in res['cells'])
+    at, seeds = res['times_s'], range(1, 21)
+    t0 = time.perf_counter()
+    batched = mc.run_seeds('sa-off', seeds, at, filters=('ekf',))['ekf']
+    t1 = time.perf_counter()
+    looped = mc.run_seeds('sa-off', seeds, at, filters=('ekf',), batched=False)['ekf']
+    t2 = time.perf_counter()
+    diff = float(np.max(np.abs(batched - looped)))
+    return {
+        'montecarlo_sa_off_100': {
+            'value': total, 'unit': 's', 'baseline': 20.0, 'ratio': total / 20.0,
+            'what': f'lvnav montecarlo --preset sa-off --runs 100 (1500 s, both filters, 1 '
+                    f'process, EKF batched; {passed}/{len(res["cells"])} cells pass); '
+                    'baseline = the 20 s aim'},
+        'montecarlo_ekf_batched_vs_looped': {
+            'value': t1 - t0, 'unit': 's', 'baseline': t2 - t1, 'ratio': (t1 - t0) / (t2 - t1),
+            'what': f'EKF of 20 sa-off runs x 1500 s (+ their simulation), batched; baseline '
+                    f'= one filter after the other (max difference {diff:.1e})'},
+    }
 
 
 def _relay_process():
@@ -244,6 +278,7 @@ def run() -> dict[str, dict]:
                           'ratio': ours / base,
                           'what': 'predict 0.1 s + gated GPS update; baseline filterpy EKF '
                                   'with the same matrices (aim 20,000/s)'}}
+    out.update(_montecarlo())
     seconds, n = _offline_hour()
     out['ekf_offline_hour'] = {'value': seconds, 'unit': 's', 'baseline': 3.0,
                                'ratio': seconds / 3.0,

@@ -148,3 +148,13 @@ def test_consistency_of_configurations_that_differ_beyond_the_seed_is_looped():
                                              'filter.gps_noise_rms_m': 20.0})]
     for a, b in zip([ec.run_once(c) for c in cfgs], ec.run_batch(cfgs), strict=True):
         np.testing.assert_array_equal(a.nees, b.nees)
+
+
+def test_the_linearized_filter_of_many_runs_is_each_runs_own():
+    # The budget's linearized filter vectorized over runs: every run's estimates are
+    # those of the run alone (the gains are the budget's, shared; nothing mixes runs).
+    plan = mc.build_plan('sa-off', {'run.duration_s': 240.0, 'gps.outages': [[120.0, 180.0]]},
+                         [119.5, 240.0])
+    chunks = _chunks(plan.cfg, (1, 2, 3))
+    alone = np.array([mc.linearized_run(plan, c) for c in chunks])
+    _close(mc.linearized_runs(plan, chunks), alone, rtol=1e-12)

@@ -33,16 +33,18 @@ import numpy as np
 from lvnav_fusion.estimator.ekf import NavigationEKF
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_fusion.estimator.innovation import chi2_threshold
-from lvnav_fusion.estimator.state import State
+from lvnav_fusion.estimator.state import KINEMATIC_STATES, State
 from lvnav_sim.frames import wrap_angle
 
-__all__ = ['BatchEKF', 'BatchUpdate', 'propagate', 'transition']
+__all__ = ['BatchEKF', 'BatchUpdate', 'error_means', 'propagate', 'transition']
 
 
-def propagate(model: FilterModel, x: np.ndarray, omega: np.ndarray, dt: float) -> np.ndarray:
+def propagate(model: FilterModel, x: np.ndarray, omega: np.ndarray, dt: float,
+              errors: np.ndarray | None = None) -> np.ndarray:
     """``FilterModel.propagate`` for every row of ``x`` (N, n) with the held rates ``omega``
     (N,): speed and acceleration the Gauss-Markov mean, position the arc of constant turn
-    rate ``omega - gyro_bias`` (exact mean distance), error blocks their mean ``Phi x``."""
+    rate ``omega - gyro_bias`` (exact mean distance), error blocks their mean ``Phi x``
+    (``errors``: :func:`error_means` of ``dt``, one product for all blocks)."""
     out = x.copy()
     V, a, th = x[:, State.V], x[:, State.A], x[:, State.THETA]
     tau = model.tau_a
@@ -51,27 +53,43 @@ def propagate(model: FilterModel, x: np.ndarray, omega: np.ndarray, dt: float) -
     out[:, State.V] = V - a * tau * em1
     dist = V * dt + a * tau * (dt + tau * em1)
     half = 0.5 * (omega - x[:, State.GYRO_BIAS]) * dt
-    with np.errstate(invalid='ignore', divide='ignore'):
-        ratio = np.sin(half) / half               # sin(half) / half, the chord's factor
     small = np.abs(half) <= 1e-9
-    if small.any():
-        ratio[small] = 1.0 - half[small] * half[small] / 6.0
+    if small.any():                            # sin(half) / half -> its series at 0
+        safe = np.where(small, 1.0, half)
+        ratio = np.where(small, 1.0 - half * half / 6.0, np.sin(safe) / safe)
+    else:
+        ratio = np.sin(half) / half
     chord = dist * ratio
-    out[:, State.PX] += chord * np.sin(th + half)
-    out[:, State.PY] += chord * np.cos(th + half)
+    mid = th + half
+    out[:, State.PX] += chord * np.sin(mid)
+    out[:, State.PY] += chord * np.cos(mid)
     out[:, State.THETA] = wrap_angle(th + 2.0 * half)
-    for op, i, par in model._mean_ops:        # the model's compiled error-block means
-        if op == 1:                           # first-order Gauss-Markov
-            out[:, i] *= math.exp(-dt / par)
-        elif op == 2:                         # second-order Gauss-Markov
-            lam, xi = x[:, i], x[:, i + 1]
-            e = math.exp(-par * dt)
-            out[:, i] = e * ((1.0 + par * dt) * lam + dt * xi)
-            out[:, i + 1] = e * (-par * par * dt * lam + (1.0 - par * dt) * xi)
-        else:                                 # anything else
-            Phi = np.asarray(par.discretize(dt)[0])
-            out[:, i:i + par.n_states] = x[:, i:i + par.n_states] @ Phi.T
+    M = error_means(model, dt) if errors is None else errors
+    if M.size:
+        k = len(KINEMATIC_STATES)
+        out[:, k:] = x[:, k:] @ M.T
     return out
+
+
+def error_means(model: FilterModel, dt: float) -> np.ndarray:
+    """The mean transition of the error states over ``dt`` (after the kinematic ones):
+    ``FilterModel.propagate``'s closed forms per block (first-order Gauss-Markov
+    ``e^{-dt/tau}``, second-order Gauss-Markov Eq. 5.13-5.14, random walks and constants 1,
+    other processes their discretization) as one block-diagonal matrix."""
+    k = len(KINEMATIC_STATES)
+    M = np.eye(model.n - k)
+    for op, i, par in model._mean_ops:         # the model's compiled error-block means
+        j = i - k
+        if op == 1:                            # first-order Gauss-Markov
+            M[j, j] = math.exp(-dt / par)
+        elif op == 2:                          # second-order Gauss-Markov
+            e = math.exp(-par * dt)
+            M[j:j + 2, j:j + 2] = [[e * (1.0 + par * dt), e * dt],
+                                   [-e * par * par * dt, e * (1.0 - par * dt)]]
+        else:                                  # anything else
+            m = par.n_states
+            M[j:j + m, j:j + m] = np.asarray(par.discretize(dt)[0])
+    return M
 
 
 def transition(model: FilterModel, x: np.ndarray, omega: np.ndarray,
@@ -91,11 +109,6 @@ def transition(model: FilterModel, x: np.ndarray, omega: np.ndarray,
     Phi = (wv @ phi_b).reshape(N, n, n)
     Q = (np.concatenate([wv, (V * V)[:, None] * w], axis=1) @ q_b).reshape(N, n, n)
     return Phi, Q
-
-
-def _t(M: np.ndarray) -> np.ndarray:
-    """Transpose of every matrix of a stack."""
-    return np.swapaxes(M, -1, -2)
 
 
 class BatchUpdate(NamedTuple):
@@ -122,6 +135,7 @@ class BatchEKF:
         self._pending_dt = 0.0
         self._pending_turn = np.zeros(self.x.shape[0])
         self._pending_x: np.ndarray | None = None
+        self._means: dict[float, np.ndarray] = {}
 
     @classmethod
     def stack(cls, filters: Sequence[NavigationEKF]) -> BatchEKF:
@@ -152,15 +166,20 @@ class BatchEKF:
             self._pending_x = self.x
         self._pending_dt += dt
         self._pending_turn = self._pending_turn + omega * dt
-        self.x = propagate(self.model, self.x, omega, dt)
+        M = self._means.get(dt)
+        if M is None:
+            if len(self._means) > 256:
+                self._means.clear()
+            M = self._means[dt] = error_means(self.model, dt)
+        self.x = propagate(self.model, self.x, omega, dt, M)
 
     def _propagate_covariance(self) -> None:
         dt = self._pending_dt
         if self._pending_x is None or dt <= 0.0:
             return
         Phi, Q = transition(self.model, self._pending_x, self._pending_turn / dt, dt)
-        P = Phi @ self._P @ _t(Phi) + Q
-        self._P = 0.5 * (P + _t(P))
+        P = Phi @ self._P @ Phi.transpose(0, 2, 1) + Q
+        self._P = 0.5 * (P + P.transpose(0, 2, 1))
         self._pending_x = None
         self._pending_dt = 0.0
         self._pending_turn = np.zeros(self.runs)
@@ -174,30 +193,36 @@ class BatchEKF:
         bool: the runs whose ``consider_states`` this update must leave unchanged."""
         P = self.P
         x = self.x
-        H = np.broadcast_to(H, (self.runs, *H.shape[-2:]))
-        m = H.shape[1]
-        y = z - np.einsum('kmn,kn->km', H, x)
+        if H.ndim == 2:                                 # the same rows for every run
+            y = z - x @ H.T
+            PHT = P @ H.T
+        else:
+            y = z - (H @ x[:, :, None])[:, :, 0]
+            PHT = P @ H.transpose(0, 2, 1)
         if angular:
             y = wrap_angle(y)
-        PHT = P @ _t(H)
-        S = H @ PHT + R
+        S = H @ PHT + R                                 # innovation covariance
         with np.errstate(all='ignore'):
-            nis, K, solvable = _gain(y, S, PHT)
-            threshold = chi2_threshold(self.gate_probability, m)
+            nis, K, solvable = _gain(y, S, PHT)         # NIS and K = P H^T S^-1
+            threshold = chi2_threshold(self.gate_probability, y.shape[1])
             ok = np.isfinite(nis) & (nis <= threshold)
-            if consider is not None and consider.any() and consider_states:
-                rows = np.ix_(np.flatnonzero(consider), list(consider_states))
-                K[rows[0], rows[1], :] = 0.0
-            x_new = x + np.einsum('knm,km->kn', K, y)
+            if consider is not None and consider_states and consider.any():
+                rows = np.flatnonzero(consider)
+                K[rows[:, None], list(consider_states), :] = 0.0
+            x_new = x + (K @ y[:, :, None])[:, :, 0]
             A = self._I - K @ H
-            P_new = A @ self._P @ _t(A) + K @ R @ _t(K)
-            P_new = 0.5 * (P_new + _t(P_new))
+            P_new = A @ self._P @ A.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)
+            P_new = 0.5 * (P_new + P_new.transpose(0, 2, 1))      # Joseph form, symmetric
             finite = np.isfinite(x_new.sum(axis=1) + P_new.sum(axis=(1, 2)))
         accepted = ok & solvable & finite
         x_new[:, State.THETA] = wrap_angle(x_new[:, State.THETA])
-        self.x = np.where(accepted[:, None], x_new, x)
-        self._P = np.where(accepted[:, None, None], P_new, self._P)
-        return BatchUpdate(nis, threshold, accepted, ~ok, H)
+        if accepted.all():
+            self.x, self._P = x_new, P_new
+        else:
+            self.x = np.where(accepted[:, None], x_new, x)
+            self._P = np.where(accepted[:, None, None], P_new, self._P)
+        return BatchUpdate(nis, threshold, accepted, ~ok,
+                           H if H.ndim == 3 else np.broadcast_to(H, (self.runs, *H.shape)))
 
     def substitute(self, i: int, rows: np.ndarray, offsets: np.ndarray,
                    runs: np.ndarray) -> None:
@@ -211,8 +236,8 @@ class BatchEKF:
         A[:, i, :] = rows
         x = self.x.copy()
         x[:, i] = np.einsum('kn,kn->k', rows, self.x) + offsets
-        P_new = A @ P @ _t(A)
-        P_new = 0.5 * (P_new + _t(P_new))
+        P_new = A @ P @ A.transpose(0, 2, 1)
+        P_new = 0.5 * (P_new + P_new.transpose(0, 2, 1))
         self.x = np.where(runs[:, None], x, self.x)
         self._P = np.where(runs[:, None, None], P_new, P)
 

@@ -182,7 +182,8 @@ class BatchFusion:
         self.pulse_rate = np.array([_nan_if_none(a.pulse_rate) for a in aux])
         self.aided_t = np.array([_nan_if_none(a.aided_t) for a in aux])
         self.first_rejected = np.array([_nan_if_none(a.lockout.first_rejected_s) for a in aux])
-        self.departed = np.zeros(len(cores), bool)
+        self._departed = np.zeros(len(cores), bool)
+        self._unchecked: list[tuple[float, np.ndarray]] = []
         self.odometer: OdometerParams = model.params['odometer']
         self.limits = first.limits
         self.aiding_timeout_s = first.aiding_timeout_s
@@ -196,7 +197,7 @@ class BatchFusion:
         self.cores = list(cores)
         self.log: list[tuple[str, float, np.ndarray, np.ndarray, int]] = []
         self._tally: dict[tuple[str, str], np.ndarray] = {}
-        self._last: dict[str, np.ndarray] = {}
+        self._last: dict[str, tuple[np.ndarray, float]] = {}
         self._odo_rows: tuple[float, np.ndarray, np.ndarray] | None = None
         self._handlers = {'gyro': self._on_rate, 'odometer': self._on_count, 'gps': self._on_fix}
 
@@ -230,6 +231,29 @@ class BatchFusion:
         self._handlers[kind](stamp, values)
 
     @property
+    def departed(self) -> np.ndarray:
+        """(N,) bool: the runs the batch did not follow (a count that went backwards or
+        was implausible: the core re-references it, the batch does not)."""
+        self._check_counts()
+        return self._departed
+
+    def _check_counts(self) -> None:
+        """The checks of ``sensors.odometer._on_count`` on every count since the last
+        fused one (the same reference count and stamp), done together: backwards (a
+        decrease beyond half the modulus) or implausible (faster than
+        ``limits.max_speed_m_s``, or no time since the reference)."""
+        if not self._unchecked:
+            return
+        stamps = np.array([t for t, _ in self._unchecked])[:, None]
+        counts = np.array([c for _, c in self._unchecked])
+        self._unchecked.clear()
+        delta = (counts - self.count) % COUNT_MODULUS
+        interval = stamps - self.count_t
+        bad = (delta > COUNT_MODULUS // 2) | (interval <= 0.0) | (
+            delta * self.odometer.scale_m > self.limits.max_speed_m_s * interval)
+        self._departed |= bad.any(axis=0)
+
+    @property
     def runs(self) -> int:
         """Number of runs."""
         return self.ekf.runs
@@ -247,14 +271,13 @@ class BatchFusion:
         """``sensors.odometer._on_count`` for every run (Eq. 5.25, 5.28)."""
         p = self.odometer
         count = values[:, 0]
-        delta = (count - self.count) % COUNT_MODULUS
+        self._unchecked.append((stamp, count))
         interval = stamp - self.count_t
-        bad = (delta > COUNT_MODULUS // 2) | (interval <= 0.0) | (
-            delta * p.scale_m > self.limits.max_speed_m_s * interval)
-        self.departed |= bad                   # backwards / implausible: not followed
         if interval < float(self.model.period_s) - 1e-6:
             self._count('odometer', True, '')
             return
+        self._check_counts()
+        delta = (count - self.count) % COUNT_MODULUS
         self.count, self.count_t = count, stamp
         rate = delta / interval
         pulses = self.pulse_rate * interval
@@ -300,6 +323,11 @@ class BatchFusion:
             self._count('gps', False, 'unused')
             return
         res = self.ekf.update(values, self._gps_H, self._R['gps'])
+        if res.accepted.all():                  # every run fused it: no lock-out
+            self.first_rejected.fill(math.nan)
+            self.aided_t.fill(stamp)
+            self._outcome('gps', stamp, res)
+            return
         first = self.first_rejected
         first = np.where(res.accepted, math.nan, first)
         first = np.where(res.gated & np.isnan(first), stamp, first)
@@ -346,12 +374,14 @@ class BatchFusion:
 
     def _outcome(self, kind: str, stamp: float, res: BatchUpdate,
                  reset: np.ndarray | None = None) -> None:
+        self.log.append((kind, stamp, res.nis, res.accepted, res.H.shape[1]))
+        self._last[kind] = (res.nis, res.threshold)
+        if res.accepted.all():
+            self._count(kind, True, '')
+            return
         accepted = res.accepted if reset is None else res.accepted | reset
         reasons = np.where(res.gated, 'gate', 'numerical')
         self._count(kind, accepted, '', reasons=reasons, reset=reset)
-        self.log.append((kind, stamp, res.nis, res.accepted, res.H.shape[1]))
-        self._last[kind] = (res.nis / res.threshold if math.isfinite(res.threshold)
-                            else np.zeros(self.runs))
 
     def nis(self, k: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Run ``k``: NIS / dim of every accepted update per sensor ``(stamps, values)``,
@@ -381,7 +411,8 @@ class BatchFusion:
                 c[key] = c.get(key, 0) + n
         for kind, rec in core.ekf.last.items():
             out.setdefault(kind, {'accepted': 0, 'rejected': 0})['test_ratio'] = rec.test_ratio
-        for kind, ratio in self._last.items():
-            out[kind]['test_ratio'] = float(ratio[k])
+        for kind, (nis, threshold) in self._last.items():   # Innovation.test_ratio
+            out[kind]['test_ratio'] = (float(nis[k] / threshold) if math.isfinite(threshold)
+                                       else 0.0)
         out['resets'] = core.resets
         return out

@@ -80,6 +80,7 @@ from lvnav_fusion.montecarlo.linearized import (
     build_plan,
     default_times,
     linearized_run,
+    linearized_runs,
 )
 from lvnav_fusion.montecarlo.odometer import fine_encoder, model_quantized_counts, with_counts
 from lvnav_fusion.montecarlo.run import (
@@ -106,6 +107,7 @@ __all__ = [
     'ekf_runs',
     'fine_encoder',
     'linearized_run',
+    'linearized_runs',
     'model_quantized_counts',
     'run_seeds',
     'to_markdown',
@@ -215,11 +217,12 @@ def _plan_cached(preset: str, overrides: Mapping[str, Any], at: Sequence[float])
 
 
 def _seed_errors(plan: Plan, seeds: Sequence[int], filters: Sequence[str], ekf_start: str,
-                 odometer: str) -> dict[str, list[np.ndarray]]:
+                 odometer: str, batched: bool = True) -> dict[str, list[np.ndarray]]:
     """The runs of ``seeds`` through each filter: errors (E x s, display units) per seed;
-    the EKF of all of them at once (:func:`ekf_runs`)."""
+    each filter vectorized over all of them (:func:`linearized_runs`, :func:`ekf_runs`;
+    ``batched=False``: one run after the other, the same numbers)."""
     out: dict[str, list[np.ndarray]] = {f: [] for f in filters}
-    ekf_chunks, truths, fine = [], [], 1
+    chunks, ekf_chunks, truths, fine = [], [], [], 1
     for seed in seeds:
         chunk = _simulate(plan, seed)
         ekf_chunk = chunk
@@ -229,29 +232,35 @@ def _seed_errors(plan: Plan, seeds: Sequence[int], filters: Sequence[str], ekf_s
             if 'ekf' in filters:
                 fine = fine_encoder(plan.cfg)[0]
                 ekf_chunk = with_counts(chunk, np.round(counts * fine).astype(np.int64))
-        truth = true_states(plan.names, chunk, plan.times[plan.eval_steps])
-        if 'linearized' in filters:
-            out['linearized'].append(_errors(plan, linearized_run(plan, chunk, odometer), truth))
-        if 'ekf' in filters:
-            ekf_chunks.append(ekf_chunk)
-            truths.append(truth)
+        chunks.append(chunk)
+        ekf_chunks.append(ekf_chunk)
+        truths.append(true_states(plan.names, chunk, plan.times[plan.eval_steps]))
+    if 'linearized' in filters:
+        states = (linearized_runs(plan, chunks, odometer) if batched else
+                  [linearized_run(plan, c, odometer) for c in chunks])
+        out['linearized'] = [_errors(plan, x, truth)
+                             for x, truth in zip(states, truths, strict=True)]
     if 'ekf' in filters:
-        states = ekf_runs(plan, ekf_chunks, ekf_start, fine)
+        states = (ekf_runs(plan, ekf_chunks, ekf_start, fine) if batched else
+                  [ekf_run(plan, c, ekf_start, fine) for c in ekf_chunks])
         out['ekf'] = [_errors(plan, x, truth) for x, truth in zip(states, truths, strict=True)]
     return out
 
 
 def _task(args: tuple) -> dict[str, list]:
-    preset, overrides, at, seeds, filters, ekf_start, odometer = args
+    preset, overrides, at, seeds, filters, ekf_start, odometer, batched = args
     plan = _plan_cached(preset, overrides, at)
-    return _seed_errors(plan, seeds, filters, ekf_start, odometer)
+    return _seed_errors(plan, seeds, filters, ekf_start, odometer, batched)
 
 
 def run_seeds(preset: str, seeds: Sequence[int], at: Sequence[float],
               overrides: Mapping[str, Any] | None = None,
               filters: Sequence[str] = FILTERS, processes: int = 1,
-              ekf_start: str = 'fix', odometer: str = 'model') -> dict[str, np.ndarray]:
-    """Errors per filter: arrays (runs x times x outputs), display units, seed order."""
+              ekf_start: str = 'fix', odometer: str = 'model',
+              batched: bool = True) -> dict[str, np.ndarray]:
+    """Errors per filter: arrays (runs x times x outputs), display units, seed order
+    (``batched=False``: the EKF one run after the other instead of vectorized over the
+    runs; the same numbers, the baseline of ``make bench``)."""
     overrides = dict(overrides or {})
     for f in filters:
         if f not in FILTERS:
@@ -271,8 +280,8 @@ def run_seeds(preset: str, seeds: Sequence[int], at: Sequence[float],
     # BATCH_RUNS a task (memory: a task holds its runs' simulations)
     n_chunks = max(1, min(len(seeds), max(processes, -(-len(seeds) // BATCH_RUNS))))
     parts = [seeds[i::n_chunks] for i in range(n_chunks)]
-    tasks = [(preset, overrides, tuple(at), part, tuple(filters), ekf_start, odometer)
-             for part in parts if part]
+    tasks = [(preset, overrides, tuple(at), part, tuple(filters), ekf_start, odometer,
+              batched) for part in parts if part]
     if processes == 1 or len(tasks) == 1:
         results = [_task(a) for a in tasks]
     else:

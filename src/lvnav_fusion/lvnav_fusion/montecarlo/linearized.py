@@ -26,7 +26,7 @@ from lvnav_fusion.montecarlo.run import MonteCarloError, evaluation_steps, sampl
 from lvnav_fusion.sensors import KINDS, MEASUREMENT_ROWS
 from lvnav_sim.frames import wrap_angle
 
-__all__ = ['Plan', 'build_plan', 'default_times', 'linearized_run']
+__all__ = ['Plan', 'build_plan', 'default_times', 'linearized_run', 'linearized_runs']
 
 #: The reference system's measurement rows (the sensor registry's order).
 _ROWS = MEASUREMENT_ROWS
@@ -170,35 +170,43 @@ def _measurements(plan: Plan, chunk, odometer: str = 'counted') -> tuple[np.ndar
 def linearized_run(plan: Plan, chunk, odometer: str = 'counted') -> np.ndarray:
     """The budget's linearized filter on one simulated run: estimates (E x m) at the
     evaluation steps (nominal + perturbation estimate)."""
-    z, u = _measurements(plan, chunk, odometer)
-    m = len(plan.names)
-    x = np.zeros(m)
+    return linearized_runs(plan, [chunk], odometer)[0]
+
+
+def linearized_runs(plan: Plan, chunks: Sequence[Any], odometer: str = 'counted') -> np.ndarray:
+    """:func:`linearized_run` of every chunk (R x E x m), vectorized over the runs: the
+    gains are the budget's, the same for every run, so each step is one product for all
+    (perturbation estimates as rows: ``x <- x + r K^T``, ``x <- x Phi^T + B u``)."""
+    zs, us = zip(*(_measurements(plan, c, odometer) for c in chunks), strict=True)
+    z, u = np.array(zs), np.array(us)                  # (R, K, p), (R, K)
+    R, m = len(chunks), len(plan.names)
+    x = np.zeros((R, m))
     want: dict[int, list[int]] = {}
     for e, k in enumerate(plan.eval_steps):
         want.setdefault(k, []).append(e)
-    out = np.zeros((len(plan.eval_steps), m))
+    out = np.zeros((R, len(plan.eval_steps), m))
     hr = plan.heading_rows
     last = max(plan.eval_steps)
     for k, st in enumerate(plan.steps):
         g = plan.gains[k]
         if g is not None:
             Kk, Hm, mask = g
-            zk = z[k, mask]
+            zk = z[:, k, mask]
             if np.any(np.isnan(zk)):
                 raise MonteCarloError(
                     f't = {plan.times[k]:g} s: the budget expects a measurement the '
                     f'simulator did not produce ({", ".join(np.array(_ROWS)[mask])})')
-            r = zk - plan.hx[k, mask] - Hm @ x
+            r = zk - plan.hx[k, mask] - x @ Hm.T
             if hr[mask].any():
-                r[hr[mask]] = wrap_angle(r[hr[mask]])
-            x = x + Kk @ r
+                r[:, hr[mask]] = wrap_angle(r[:, hr[mask]])
+            x = x + r @ Kk.T
             where = substituted(st, mask)       # the pulse phase this count implies
             if where is not None:
                 i, col = where
-                x[i] = Hm[col] @ x - (zk[col] - plan.hx[k, mask][col])
+                x[:, i] = x @ Hm[col] - (zk[:, col] - plan.hx[k, mask][col])
         for e in want.get(k, ()):
-            out[e] = plan.xbar[k] + x
+            out[:, e] = plan.xbar[k] + x
         if k >= last:
             break
-        x = st.Phi_f @ x + st.B[:, 0] * u[k]
+        x = x @ st.Phi_f.T + st.B[:, 0] * u[:, k:k + 1]
     return out
