@@ -128,7 +128,11 @@ def test_the_loop_is_closed_and_compared_with_the_open_loop(demo):
     loop = json.loads((out / 'report' / 'loop.json').read_text())
     summary = json.loads((out / 'report' / 'summary.json').read_text())
     assert int(summary['health']['map']['accepted']) > 0.8 * loop['fed_poses']
-    assert loop['closed_loop']['cross_track_rms_m'] <= 1.5 * loop['matched_cross_track_rms_m']
-    assert loop['closed_loop']['cross_track_rms_m'] < loop['open_loop']['cross_track_rms_m']
+    # like for like: the fused track at the stamps of the matches fed (the matched RMS's
+    # stamps); the whole drive's RMS (start-up before the first lock) is reported beside it
+    closed = loop['closed_loop']['cross_track_rms_at_matches_m']
+    assert closed <= 1.5 * loop['matched_cross_track_rms_m'], loop['markdown']
+    assert loop['accepted']
+    assert closed < loop['open_loop']['cross_track_rms_at_matches_m']
     assert 'Open loop against closed loop' in (out / 'report' / 'report.md').read_text()
     assert 'Open loop against closed loop' in stdout
