@@ -112,7 +112,8 @@ def phase_filter(request):
     return mc.compare(request.param, RUNS, at=TIMES, processes=2, odometer='counted',
                       filters=_filters(request.param, 'dgps'),
                       overrides={'filter.odometer_quantization_model': 'phase',
-                                 'analysis.odometer_quantization': 'exact'})
+                                 'analysis.odometer_quantization': 'exact',
+                                 'filter.odometer_interval_state': 'end'})   # lvnav's row
 
 
 def test_phase_filter_matches_its_budget_but_speed_at_the_outage_end(phase_filter):

@@ -339,8 +339,12 @@ class Odometer(Sensor):
                 'white noise of RMS S_o/3 per interval (Table A.6, as the thesis).'),
             'Filter odometer model: ' + (
                 'pulse phase carried as a state (filter.odometer_quantization_model: phase), '
-                'substituted after each count.' if self.substitution(ctx) else
-                'white quantization noise per interval (Eq. 5.28).'),
+                'substituted after each count' if self.substitution(ctx) else
+                'white quantization noise per interval (Eq. 5.28)') + (
+                '; the count referred to the state at the start of its interval (Eq. 5.28 '
+                'as printed, +a T^2/2).' if ctx.model.params[NAME].state_at_start else
+                '; the count referred to the state at the end of its interval (the EKF, '
+                '-a T^2/2).'),
         ]
 
 
