@@ -16,20 +16,17 @@ The odometer: the thesis presets' budget models quantization as Table A.6's whit
 10 m/s is a slow sawtooth. By default (``odometer='model'``) both filters read the
 shaft's continuous phase plus the budget's own quantization model drawn per seed, so
 simulator and budget are the same model and every cell is expected to pass. The
-diagnostics stay: with the simulator's counted pulses (``'counted'``) the speed error at
-the end of the outage is below the prediction (the sawtooth averages better than white
-noise) and the DGPS scale-factor bias fails low (counted pulses telescope), and with
-quantization removed from both (``'unquantized'``) every cell agrees again.
-The phase-model filter (``filter.odometer_quantization_model: phase``) is checked
-against its budget with lvnav's exact quantization and the counted pulses (the EKF's
-phase model needs whole pulses): every cell but speed at the end of the outage.
+diagnostics of the other odometer inputs and of the phase-model filter are in
+test_montecarlo_slow_odometer.py (a file of its own: the test workers take one file
+each, so the two halves run side by side).
 
-Run time: the EKF (about 1.7 s a run against 0.07 s for the simulator and the linearized
-filter) is 95 % of it, so `make test` runs the EKF on one preset of each check (sa-off
-for the thesis models, dgps for the phase model) and the linearized filter, the budget's
-own filter, on every preset: about 4 min wall with 2 processes on this 2-core machine
-(all presets with both filters took 13.7 min under load). The EKF on the others:
-`lvnav montecarlo --preset P --runs 100` (72 of 72 cells pass, docs/validation.md).
+Run time: both filters are vectorized over the runs (``montecarlo.batch_fusion``, the
+linearized filter's ``linearized_runs``), so a fixture is mostly the budget, the plan and
+the 100 simulations: about a minute with 2 processes on this loaded 2-core machine, the
+EKF's fixture included (it took 3-4 min when the EKF looped over the runs). `make test`
+runs the EKF on sa-off here and on dgps with the phase model; the EKF on the other
+presets: `lvnav montecarlo --preset P --runs 100` (72 of 72 cells pass,
+docs/validation.md).
 """
 
 import pytest
@@ -54,75 +51,15 @@ def result(request):
                       filters=_filters(request.param, 'sa-off'))
 
 
-def _cells(res, filt, states):
-    return [c for c in res['cells'] if c['filter'] == filt and c['state'] in states]
-
-
-def _failures(cells):
-    return [(c['state'], c['time_s'], round(c['ratio'], 3)) for c in cells if not c['pass']]
-
-
 def test_every_cell_matches_the_budget(result):
     for filt in _filters(result['preset'], 'sa-off'):
-        cells = _cells(result, filt, ALL)
+        cells = mc.select(result, filt, ALL)
         assert len(cells) == 12 and all(c['n'] == RUNS for c in cells), filt
-        assert not _failures(cells), filt
+        assert not mc.failures(cells), filt
 
 
 def test_along_track_is_unbiased_in_both_filters(result):
     for filt in _filters(result['preset'], 'sa-off'):
-        for c in _cells(result, filt, ('along_track',)):
+        for c in mc.select(result, filt, ('along_track',)):
             # mean error within 3 standard errors of a mean of RUNS runs
             assert abs(c['sample_mean']) < 3 * c['sample_rms'] / RUNS**0.5, (filt, c)
-
-
-@pytest.fixture(scope='module', params=['sa-off', 'dgps'])
-def counted(request):
-    return mc.compare(request.param, RUNS, at=TIMES, processes=2, filters=('linearized',),
-                      odometer='counted')
-
-
-def test_counted_pulses_are_not_the_thesis_quantization_model(counted):
-    # The simulator's sawtooth at exactly 25 pulses per interval is averaged better by
-    # the filter than Table A.6's white noise: speed at the end of the outage is lower
-    # than predicted (ratios 0.79-0.80 here, inside the interval's edge), and with DGPS
-    # the scale-factor bias at steady state fails low: a third of the white model's
-    # prediction there is quantization that counted pulses (telescoping) do not have.
-    (end,) = [c for c in _cells(counted, 'linearized', ('speed',)) if c['time_s'] == 1500.0]
-    assert end['ratio'] < 0.85, end
-    assert not _failures(_cells(counted, 'linearized', ('cross_track', 'heading', 'gyro_bias')))
-    if counted['preset'] == 'dgps':
-        (sf,) = [c for c in _cells(counted, 'linearized', ('odometer_scale_factor_bias',))
-                 if c['time_s'] == 1299.5]
-        assert sf['sample_rms'] < sf['interval'][0], sf
-
-
-@pytest.fixture(scope='module', params=['sa-off', 'dgps'])
-def unquantized(request):
-    return mc.compare(request.param, RUNS, at=TIMES, processes=2, filters=('linearized',),
-                      odometer='unquantized')
-
-
-def test_speed_matches_the_budget_once_quantization_is_removed_from_both(unquantized):
-    assert not _failures(_cells(unquantized, 'linearized', ALL))
-
-
-@pytest.fixture(scope='module', params=['sa-off', 'dgps'])
-def phase_filter(request):
-    return mc.compare(request.param, RUNS, at=TIMES, processes=2, odometer='counted',
-                      filters=_filters(request.param, 'dgps'),
-                      overrides={'filter.odometer_quantization_model': 'phase',
-                                 'analysis.odometer_quantization': 'exact',
-                                 'filter.odometer_interval_state': 'end'})   # lvnav's row
-
-
-def test_phase_filter_matches_its_budget_but_speed_at_the_outage_end(phase_filter):
-    # The budget, the linearized filter and the EKF all carry the pulse phase
-    # (sensitivity.Step.substitute): everything agrees, speed at steady state too; speed
-    # at 1500 s keeps the sawtooth deviation of the counted pulses.
-    for filt in _filters(phase_filter['preset'], 'dgps'):
-        cells = [c for c in _cells(phase_filter, filt, ALL)
-                 if not (c['state'] == 'speed' and c['time_s'] == 1500.0)]
-        assert len(cells) == 11 and not _failures(cells), filt
-        (end,) = [c for c in _cells(phase_filter, filt, ('speed',)) if c['time_s'] == 1500.0]
-        assert end['sample_rms'] < end['interval'][0], end

@@ -105,11 +105,13 @@ __all__ = [
     'default_times',
     'ekf_run',
     'ekf_runs',
+    'failures',
     'fine_encoder',
     'linearized_run',
     'linearized_runs',
     'model_quantized_counts',
     'run_seeds',
+    'select',
     'to_markdown',
 ]
 
@@ -380,6 +382,16 @@ def compare(preset: str, runs: int, at: Sequence[float] | None = None,
         'test': ('runs * s^2 / sigma^2 ~ chi2(runs) for zero-mean Gaussian errors; pass '
                  'when s is inside sigma * [sqrt(chi2_{a/2}/runs), sqrt(chi2_{1-a/2}/runs)]'),
     }
+
+
+def select(result: Mapping[str, Any], filt: str, states: Sequence[str]) -> list[dict[str, Any]]:
+    """The cells of a :func:`compare` result of filter ``filt`` and the given states."""
+    return [c for c in result['cells'] if c['filter'] == filt and c['state'] in states]
+
+
+def failures(cells: Sequence[Mapping[str, Any]]) -> list[tuple[str, float, float]]:
+    """``(state, time, ratio)`` of every cell that does not pass."""
+    return [(c['state'], c['time_s'], round(c['ratio'], 3)) for c in cells if not c['pass']]
 
 
 def to_markdown(result: Mapping[str, Any]) -> str:
