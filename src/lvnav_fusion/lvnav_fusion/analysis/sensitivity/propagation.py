@@ -86,12 +86,13 @@ def _fill_batch(Ab: np.ndarray, lay: _Layout, k: dict, WC: np.ndarray, FKL: np.n
     Y, CfIKH = WC[:, :m, :m], WC[:, m:, :m]
     FK, CfK = WC[:, :m, m:], WC[:, m:, m:]
     Ab[:C, :, :b, :b] = k['Phi_i']
-    Ab[:C, :, b:Nb, :b] = k['BG_i'] + _mm(FK, k['H_all']).reshape(C, m, SB, b
-                                                                  ).transpose(0, 2, 1, 3)
+    # written in place in the (step, row, source, column) order the products come in
+    np.add(np.swapaxes(k['BG_i'], -3, -2), _mm(FK, k['H_all']).reshape(C, m, SB, b),
+           out=Ab[:C, :, b:Nb, :b].transpose(0, 2, 1, 3))
     Ab[:C, :, b:Nb, b:] = Y[:, None]
-    Ab[:C, :, Nb:, :b] = k['C_i'] - _mm(CfK, k['H_all']).reshape(C, s, SB, b
-                                                                ).transpose(0, 2, 1, 3)
-    Ab[:C, :, Nb:, b:] = -CfIKH[:, None]
+    np.subtract(np.swapaxes(k['C_i'], -3, -2), _mm(CfK, k['H_all']).reshape(C, s, SB, b),
+                out=Ab[:C, :, Nb:, :b].transpose(0, 2, 1, 3))
+    np.negative(CfIKH[:, None], out=Ab[:C, :, Nb:, b:])
     Qb = _per_step(k['Qb'], C, single)
     if lay.nr:
         for j, i in zip(*np.nonzero(k['R_to_src']), strict=True):   # column j of source i
