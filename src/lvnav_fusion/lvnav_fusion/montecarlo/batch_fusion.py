@@ -38,7 +38,7 @@ from lvnav_fusion.montecarlo.batch_ekf import BatchEKF, BatchUpdate
 from lvnav_fusion.sensors.gyro import GyroParams
 from lvnav_fusion.sensors.odometer import COUNT_MODULUS, PULSE_RATE_WEIGHT, OdometerParams
 
-__all__ = ['BatchFusion', 'Streams', 'sim_streams']
+__all__ = ['BatchFusion', 'Streams', 'apply_record', 'sim_streams']
 
 
 # --- the records of N runs ------------------------------------------------------------------
@@ -416,3 +416,17 @@ class BatchFusion:
                                        else 0.0)
         out['resets'] = core.resets
         return out
+
+
+def apply_record(batch: BatchFusion | None, cores: Sequence[FusionCore], streams: Streams,
+                 r: int) -> BatchFusion | None:
+    """Record ``r`` of ``streams`` to the batch or, before the hand-off, to each run's core,
+    handing off to a :class:`BatchFusion` as soon as the cores are in step; the batch
+    (None before the hand-off)."""
+    kind = streams.kinds[r]
+    if batch is not None:
+        batch.push(kind, float(streams.stamps[r]), streams.values[kind][:, streams.index[r]])
+        return batch
+    for k, core in enumerate(cores):
+        core.push(streams.measurement(r, k))
+    return BatchFusion(cores) if BatchFusion.ready(cores) else None

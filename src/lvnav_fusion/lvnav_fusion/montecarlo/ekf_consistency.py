@@ -31,7 +31,7 @@ import numpy as np
 
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_fusion.estimator.fusion import FusionCore, records_from_simulation
-from lvnav_fusion.montecarlo.batch_fusion import BatchFusion, sim_streams
+from lvnav_fusion.montecarlo.batch_fusion import BatchFusion, apply_record, sim_streams
 from lvnav_fusion.montecarlo.errors import track_errors
 from lvnav_fusion.montecarlo.run import simulate_seed
 from lvnav_sim.frames import wrap_angle
@@ -260,13 +260,7 @@ def _fused(cfgs, chunks, runs: np.ndarray, streams, period: float,
                 next_eval = stamp + period if kind == 'gps' else None
                 continue
             next_eval = _evaluate(next_eval, stamp, period, estimate, samples)
-            if batch is not None:
-                batch.push(kind, stamp, streams.values[kind][:, streams.index[r]])
-                continue
-            for k, core in enumerate(cores):
-                core.push(streams.measurement(r, k))
-            if BatchFusion.ready(cores):
-                batch = BatchFusion(cores)
+            batch = apply_record(batch, cores, streams, r)
     if batch is None:
         for core in cores:
             core.flush()

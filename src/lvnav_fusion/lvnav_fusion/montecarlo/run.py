@@ -164,7 +164,7 @@ def _batched_states(cfg: Mapping[str, Any], streams, times: np.ndarray,
     batch did not follow (R,): :func:`ekf_states`'s loop, records applied to each run's
     core until they are in step, then to one ``BatchFusion``."""
     from lvnav_fusion.estimator.fusion import FusionCore
-    from lvnav_fusion.montecarlo.batch_fusion import BatchFusion
+    from lvnav_fusion.montecarlo.batch_fusion import BatchFusion, apply_record
 
     R = len(streams.regular)
     cores = [FusionCore(cfg) for _ in range(R)]
@@ -191,18 +191,11 @@ def _batched_states(cfg: Mapping[str, Any], streams, times: np.ndarray,
             j += 1
 
     with np.errstate(all='ignore'):      # a run the batch leaves may go non-finite
-        for r, kind in enumerate(streams.kinds):
-            stamp = float(streams.stamps[r])
-            take(stamp)
+        for r, stamp in enumerate(streams.stamps):
+            take(float(stamp))
             if j == len(order):
                 break
-            if batch is not None:
-                batch.push(kind, stamp, streams.values[kind][:, streams.index[r]])
-                continue
-            for k, core in enumerate(cores):
-                core.push(streams.measurement(r, k))
-            if BatchFusion.ready(cores):
-                batch = BatchFusion(cores)
+            batch = apply_record(batch, cores, streams, r)
         take(math.inf)
     departed = batch.departed if batch is not None else np.zeros(R, bool)
     return out, departed
