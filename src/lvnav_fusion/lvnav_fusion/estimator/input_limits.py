@@ -63,7 +63,8 @@ REASONS: dict[str, str] = {
     'future': 'stamped more than fusion.max_future_s ahead of the receiver clock, or '
               'more than fusion.reset_jump_s ahead of the newest applied stamp',
     'stale': 'stamped more than filter.reorder_window_s behind the newest applied stamp '
-             '(never resets the filter by itself)',
+             '(fusion.<input>.max_lag_s for a lagging input such as the map pose); '
+             'never resets the filter by itself',
     'duplicate': 'the same input and stamp a second time',
     'too_fast': 'a fix, heading or twist speed when its input already has '
                 'fusion.max_records_per_period records within one sensor period '
