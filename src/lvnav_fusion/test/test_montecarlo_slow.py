@@ -22,11 +22,10 @@ each, so the two halves run side by side).
 
 Run time: both filters are vectorized over the runs (``montecarlo.batch_fusion``, the
 linearized filter's ``linearized_runs``), so a fixture is mostly the budget, the plan and
-the 100 simulations: about a minute with 2 processes on this loaded 2-core machine, the
-EKF's fixture included (it took 3-4 min when the EKF looped over the runs). `make test`
-runs the EKF on sa-off here and on dgps with the phase model; the EKF on the other
-presets: `lvnav montecarlo --preset P --runs 100` (72 of 72 cells pass,
-docs/validation.md).
+the 100 simulations: 5-15 s with 2 processes on this 2-core machine when it is quiet,
+about a minute when it is loaded, the EKF included (sa-off took 3-4 min when the EKF
+looped over the runs, so it ran the EKF on sa-off only; now every preset runs both
+filters, 72 of 72 cells, as docs/validation.md).
 """
 
 import pytest
@@ -41,25 +40,20 @@ STATES = ('cross_track', 'along_track', 'heading', 'gyro_bias', 'odometer_scale_
 ALL = (*STATES, 'speed')
 
 
-def _filters(preset, ekf_preset):
-    return mc.FILTERS if preset == ekf_preset else ('linearized',)
-
-
 @pytest.fixture(scope='module', params=['sa-on', 'sa-off', 'dgps'])
 def result(request):
-    return mc.compare(request.param, RUNS, at=TIMES, processes=2,
-                      filters=_filters(request.param, 'sa-off'))
+    return mc.compare(request.param, RUNS, at=TIMES, processes=2, filters=mc.FILTERS)
 
 
 def test_every_cell_matches_the_budget(result):
-    for filt in _filters(result['preset'], 'sa-off'):
+    for filt in mc.FILTERS:
         cells = mc.select(result, filt, ALL)
         assert len(cells) == 12 and all(c['n'] == RUNS for c in cells), filt
         assert not mc.failures(cells), filt
 
 
 def test_along_track_is_unbiased_in_both_filters(result):
-    for filt in _filters(result['preset'], 'sa-off'):
+    for filt in mc.FILTERS:
         for c in mc.select(result, filt, ('along_track',)):
             # mean error within 3 standard errors of a mean of RUNS runs
             assert abs(c['sample_mean']) < 3 * c['sample_rms'] / RUNS**0.5, (filt, c)

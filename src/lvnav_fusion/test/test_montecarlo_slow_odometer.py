@@ -9,7 +9,8 @@ averages better than Table A.6's white noise) and the DGPS scale-factor bias fai
 every cell agrees again. The phase-model filter (``filter.odometer_quantization_model:
 phase``) is checked against its budget with lvnav's exact quantization and the counted
 pulses (the EKF's phase model needs whole pulses) and lvnav's odometer row
-(``filter.odometer_interval_state: end``): every cell but speed at the end of the outage.
+(``filter.odometer_interval_state: end``): every cell but speed at the end of the outage,
+for both filters (the EKF ran on dgps only here before it was vectorized over the runs).
 
 Tolerance: per cell the two-sided chi-square interval of ``montecarlo.chi2_interval``
 (100 runs: ``s / sigma`` in [0.774, 1.238]) at false-alarm probability 1e-3; the runs are
@@ -26,10 +27,6 @@ RUNS = 100
 TIMES = [1299.5, 1500.0]
 ALL = ('cross_track', 'along_track', 'heading', 'gyro_bias', 'odometer_scale_factor_bias',
        'speed')
-
-
-def _filters(preset, ekf_preset):
-    return mc.FILTERS if preset == ekf_preset else ('linearized',)
 
 
 @pytest.fixture(scope='module', params=['sa-off', 'dgps'])
@@ -67,7 +64,7 @@ def test_speed_matches_the_budget_once_quantization_is_removed_from_both(unquant
 @pytest.fixture(scope='module', params=['sa-off', 'dgps'])
 def phase_filter(request):
     return mc.compare(request.param, RUNS, at=TIMES, processes=2, odometer='counted',
-                      filters=_filters(request.param, 'dgps'),
+                      filters=mc.FILTERS,
                       overrides={'filter.odometer_quantization_model': 'phase',
                                  'analysis.odometer_quantization': 'exact',
                                  'filter.odometer_interval_state': 'end'})   # lvnav's row
@@ -77,7 +74,7 @@ def test_phase_filter_matches_its_budget_but_speed_at_the_outage_end(phase_filte
     # The budget, the linearized filter and the EKF all carry the pulse phase
     # (sensitivity.Step.substitute): everything agrees, speed at steady state too; speed
     # at 1500 s keeps the sawtooth deviation of the counted pulses.
-    for filt in _filters(phase_filter['preset'], 'dgps'):
+    for filt in mc.FILTERS:
         cells = [c for c in mc.select(phase_filter, filt, ALL)
                  if not (c['state'] == 'speed' and c['time_s'] == 1500.0)]
         assert len(cells) == 11 and not mc.failures(cells), filt
