@@ -283,6 +283,35 @@ def _measurement_rows(ctx: ReferenceContext, k: int, m: int,
     return H_r, H_f, measured, dz
 
 
+class _RowCache:
+    """The sensors' rows of each sample (:func:`_measurement_rows`) with their bytes (the
+    step key's part), computed once per distinct tuple of the sensors' ``step_key``; a
+    sensor without a key (None) has its rows computed at every sample, and so has every
+    sample when ``keyed`` is false (the reference the keys are tested against)."""
+
+    def __init__(self, ctx: ReferenceContext, m: int, keyed: bool) -> None:
+        self._ctx, self._m, self._keyed = ctx, m, keyed
+        self._seen: dict[tuple, tuple] = {}
+
+    def rows(self, k: int) -> tuple:
+        """``(H_r, H_f, measured, dz, key bytes)`` of sample ``k``."""
+        key = None
+        if self._keyed:
+            key = tuple(s.step_key(self._ctx, k) for s in self._ctx.sensors())
+            if None in key:
+                key = None
+            else:
+                hit = self._seen.get(key)
+                if hit is not None:
+                    return hit
+        H_r, H_f, measured, dz = _measurement_rows(self._ctx, k, self._m)
+        out = (H_r, H_f, measured, dz,
+               (measured.tobytes(), H_r.tobytes(), H_f.tobytes(), dz.tobytes()))
+        if key is not None:
+            self._seen[key] = out
+        return out
+
+
 def _output_matrices(ctx: ReferenceContext, k: int, s_out: int,
                      m: int) -> tuple[np.ndarray, np.ndarray]:
     C_r, C_f = np.zeros((s_out, ctx.n)), np.zeros((s_out, m))
@@ -329,15 +358,15 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
     phi_cache: dict[tuple[float, float], np.ndarray] = {}
     out_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
     built: dict[tuple, Step] = {}
+    rows = _RowCache(ctx, m, distinct)
     steps: list[Step] = []
     for k in range(K):
         th, V, yaw = float(ctx.heading[k]), float(ctx.speed[k]), float(ctx.yaw[k])
         th_mid = th + 0.5 * yaw * T
         kin_key = (round(th_mid, 12), round(V, 12))
-        H_r, H_f, measured, dz = _measurement_rows(ctx, k, m)
+        H_r, H_f, measured, dz, row_bytes = rows.rows(k)
         kf = min(k, K - 2)
-        key = (kin_key, th, int(of_step[kf]), eps * yaw, measured.tobytes(), H_r.tobytes(),
-               H_f.tobytes(), dz.tobytes())
+        key = (kin_key, th, int(of_step[kf]), eps * yaw, *row_bytes)
         st = built.get(key) if distinct else None
         if st is None:
             if kin_key not in phi_cache:

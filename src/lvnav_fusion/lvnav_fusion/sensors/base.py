@@ -15,7 +15,7 @@ registry (``filter_model``, ``fusion``): the model and the core are passed in.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -202,6 +202,14 @@ class Sensor:
                        measured: np.ndarray, dz: np.ndarray) -> None:
         """Fill this sensor's rows at sample ``k``: ``H_r`` (Eq. 5.62-5.65), ``H_f``,
         whether measured, and ``dz = H_r xbar_r - H_f xbar_f`` where it is not zero."""
+
+    def step_key(self, ctx: ReferenceContext, k: int) -> Hashable | None:
+        """What this sensor's :meth:`reference_step` at sample ``k`` depends on, said
+        cheaply (its schedule flag, the nominal values and filter rows it reads): two
+        samples with equal keys must get equal rows, so the build computes them once per
+        distinct key (``reference_system._steps``). None (the default for a sensor with
+        rows): no cheap key, the rows are computed at every sample."""
+        return () if type(self).reference_step is Sensor.reference_step else None
 
     def outputs(self, ctx: ReferenceContext, k: int) -> list[OutputRow]:
         """The analysis outputs this sensor adds, at sample ``k``."""

@@ -49,6 +49,13 @@ def _harmonics(th: float) -> tuple[float, float, float, float]:
     return math.sin(th), math.cos(th), math.sin(2 * th), math.cos(2 * th)
 
 
+def _measured(ctx: Any, k: int) -> bool:
+    """Whether sample ``k`` has a compass reading (the drive's, else the rate's)."""
+    if NAME in ctx.given:
+        return bool(ctx.given[NAME][k])
+    return k % ctx.every(ctx.typed(CompassReference).rate_hz) == 0
+
+
 class Compass(HeadingSensor):
     """The fluxgate compass (module docstring)."""
 
@@ -85,8 +92,11 @@ class Compass(HeadingSensor):
             H_r[j, ri[f'compass_{nm}']] = val              # Eq. 5.52
         H_r[j, ri['compass_dist']] = 1.0
         H_f[j] = ctx.lin.H_f[NAME][k][0]
-        every = ctx.every(ctx.typed(CompassReference).rate_hz)
-        measured[j] = bool(ctx.given[NAME][k]) if NAME in ctx.given else k % every == 0
+        measured[j] = _measured(ctx, k)
+
+    def step_key(self, ctx: Any, k: int) -> tuple:
+        """The nominal heading (Eq. 5.52), the filter's row and the schedule at ``k``."""
+        return ctx.heading[k].tobytes(), ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
 
     def outputs(self, ctx: Any, k: int) -> list[OutputRow]:
         sn, cs, s2, c2 = _harmonics(float(ctx.heading[k]))

@@ -198,8 +198,11 @@ class Gps(Sensor):
             if ref.mode == 'dgps':
                 H_r[row, ri[f'gps_xi_{axis}']] = 1.0
         H_f[j:j + 2] = ctx.lin.H_f[NAME][k]
-        measured[j:j + 2] = (bool(ctx.given[NAME][k]) if NAME in ctx.given else
-                             (k % ctx.every(ref.rate_hz) == 0) and not ctx.outage(k))
+        measured[j:j + 2] = _measured(ctx, k)
+
+    def step_key(self, ctx: Any, k: int) -> tuple:
+        """The filter's rows and the schedule (rate, outages) at ``k``."""
+        return ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
 
     def notes(self, ctx: Any) -> list[str]:
         outages = ctx.typed(GpsReference).outages
@@ -207,6 +210,13 @@ class Gps(Sensor):
             return []
         return ['GPS position fixes denied in ' + ', '.join(
             f'[{a:g}, {b:g}) s' for a, b in outages) + '.']
+
+
+def _measured(ctx: Any, k: int) -> bool:
+    """Whether sample ``k`` has a fix (the drive's, else the rate's outside outages)."""
+    if NAME in ctx.given:
+        return bool(ctx.given[NAME][k])
+    return k % ctx.every(ctx.typed(GpsReference).rate_hz) == 0 and not ctx.outage(k)
 
 
 SENSOR = Gps()

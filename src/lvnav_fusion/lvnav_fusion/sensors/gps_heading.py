@@ -63,17 +63,28 @@ class GpsHeading(HeadingSensor):
 
     def reference_step(self, ctx: Any, k: int, H_r: np.ndarray, H_f: np.ndarray,
                        measured: np.ndarray, dz: np.ndarray) -> None:
-        ref = ctx.typed(GpsHeadingReference)
         ri, j = ctx.ri, ctx.row(NAME)
         H_r[j, ri['theta']] = 1.0
         H_r[j, ri['gps_heading_const']] = 1.0
         H_f[j] = ctx.lin.H_f[NAME][k][0]
-        measured[j] = (bool(ctx.given[NAME][k]) if NAME in ctx.given else
-                       (k % ctx.every(ref.rate_hz) == 0) and (
-                           ref.available_during_outage or not ctx.outage(k)))
+        measured[j] = _measured(ctx, k)
+
+    def step_key(self, ctx: Any, k: int) -> tuple:
+        """The filter's row and the schedule (rate, outages) at ``k``."""
+        return ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
 
     def outputs(self, ctx: Any, k: int) -> list[OutputRow]:
         return [self.bias_output({'gps_heading_const': 1.0})]
+
+
+def _measured(ctx: Any, k: int) -> bool:
+    """Whether sample ``k`` has a GPS heading (the drive's, else the rate's, outside
+    outages unless ``gps_heading.available_during_outage``)."""
+    if NAME in ctx.given:
+        return bool(ctx.given[NAME][k])
+    ref = ctx.typed(GpsHeadingReference)
+    return k % ctx.every(ref.rate_hz) == 0 and (ref.available_during_outage
+                                                or not ctx.outage(k))
 
 
 SENSOR = GpsHeading()

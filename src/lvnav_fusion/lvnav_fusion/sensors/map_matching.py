@@ -150,6 +150,16 @@ class MapMatching(Sensor):
         # the map says "on the centerline": z = 0, the filter predicts its lateral offset
         dz[j] = 0.0 - float(H_f[j] @ xbar)
 
+    def step_key(self, ctx: Any, k: int) -> tuple:
+        """The road heading (the row's normal, Eq. 5.30: ``_measure_cross`` reads the
+        state only without one) and a recorded drive's schedule and map bias at ``k``;
+        on a preset's road the nominal filter state (``dz`` is its offset)."""
+        rows = _map_rows(ctx)
+        if rows is None:
+            return ctx.lin.xbar_f[k].tobytes()
+        return (rows.road_heading_rad[k].tobytes(), bool(rows.measured[k]),
+                rows.dz[k].tobytes())
+
 
 def _map_rows(ctx: Any) -> Any:
     """The recorded drive's map rows (``MapRows``), or None (a preset's straight road)."""

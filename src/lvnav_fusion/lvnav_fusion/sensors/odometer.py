@@ -315,9 +315,16 @@ class Odometer(Sensor):
         if ref.quantization == 'exact':
             H_r[j, ri['odo_phase']], H_r[j, ri['odo_phase_prev']] = 1.0, -1.0
         H_f[j] = ctx.lin.H_f[NAME][k][0]
-        measured[j] = bool(ctx.given[NAME][k]) if NAME in ctx.given else True
+        measured[j] = _measured(ctx, k)
         K_f = ctx.model.params[NAME].speed_rate_s
         dz[j] = (K_f - ref.speed_rate_s) * V * N            # H_r xbar_r - H_f xbar_f
+
+    def step_key(self, ctx: Any, k: int) -> tuple:
+        """The nominal speed (Eq. 5.25), the filter's row and the schedule at ``k`` (no
+        count at ``k = 0``)."""
+        if k == 0:
+            return ()
+        return ctx.speed[k].tobytes(), ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
 
     def outputs(self, ctx: Any, k: int) -> list[OutputRow]:
         return [OutputRow('odometer_scale_factor_bias', 'm/pulse', 1.0,
@@ -355,6 +362,11 @@ def _with_initial(proc: FirstOrderGaussMarkov, variance: float) -> FirstOrderGau
     arr.setflags(write=False)
     object.__setattr__(out, 'initial_covariance', arr)
     return out
+
+
+def _measured(ctx: Any, k: int) -> bool:
+    """Whether sample ``k`` has a count (the drive's, else every sample)."""
+    return bool(ctx.given[NAME][k]) if NAME in ctx.given else True
 
 
 SENSOR = Odometer()

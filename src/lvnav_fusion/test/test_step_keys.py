@@ -1,0 +1,120 @@
+"""The sensors' ``step_key`` (issue 15): the build computes a sensor's reference rows
+once per distinct key (``reference_system._RowCache``), so a key must never hide a
+change of the rows. Each sensor on a drive whose nominal changes at every step (a West
+Oakland route: turns, braking, the schedule of a recorded drive, the map rows of its
+road) builds the same problem keyed as built afresh at every step, and a key that
+leaves out what the rows read (the map row without the road heading) is caught.
+"""
+
+import numpy as np
+import pytest
+from test_distinct_steps import FIELDS, SHORT
+
+from lvnav_fusion.analysis.map_rows import map_rows, road_map_of
+from lvnav_fusion.analysis.reference_context import ReferenceContext
+from lvnav_fusion.analysis.reference_system import RecordedDrive, land_vehicle_problem
+from lvnav_fusion.sensors import map_matching
+from lvnav_fusion.sensors.base import Sensor
+from lvnav_sim.config import load_config
+from lvnav_sim.trajectories import make_trajectory
+
+ROUTE = {**SHORT, 'trajectory.kind': 'route', 'trajectory.route_min_length_m': 1500.0,
+         'trajectory.map_file': 'package://lvnav_sim/maps/west_oakland.osm.bz2'}
+#: each sensor with reference rows, and the preset that has it
+SENSOR_PRESETS = {'gps + odometer': 'sa-off', 'compass': 'compass-8deg',
+                  'gps heading': 'gps-heading', 'map matching': 'map-wander'}
+
+
+def _route_drive(preset: str) -> tuple:
+    """``preset`` driven along a West Oakland route, as a recorded drive: fixes every
+    other step with a gap, odometer counts that stop, a compass at 1 Hz with a gap, and
+    the map rows of the route's roads (perfect matcher, every step near a road)."""
+    cfg = load_config(preset=preset, overrides=ROUTE)
+    t = np.arange(0.0, 300.0 + 0.25, 0.5)
+    truth = make_trajectory(cfg).sample(t)
+    k = np.arange(t.size)
+    measured = {'gps': (k % 2 == 0) & ~((t >= 120.0) & (t < 150.0)),
+                'odometer': ~((t >= 60.0) & (t < 62.0)),
+                'compass': (k % 2 == 1) & ~((t >= 30.0) & (t < 40.0))}
+    heading = np.unwrap(np.asarray(truth.heading, float))
+    rows = map_rows(road_map_of(cfg)[0], t, np.column_stack([truth.x, truth.y]), heading,
+                    0.5, None, truth=True, source='west oakland')
+    drive = RecordedDrive(t=t, speed=np.asarray(truth.speed, float), heading=heading,
+                          measured=measured, source='west_oakland route', map_rows=rows)
+    return load_config(preset=preset, overrides=SHORT), drive
+
+
+def _differences(cached, fresh) -> list[str]:
+    """Where two problems' steps differ (field by field, every step)."""
+    assert len(cached.steps) == len(fresh.steps)
+    out = []
+    for k, (a, b) in enumerate(zip(cached.steps, fresh.steps, strict=True)):
+        for f in FIELDS:
+            x, y = getattr(a, f), getattr(b, f)
+            if (x is None) != (y is None) or (
+                    x is not None and not np.array_equal(np.asarray(x), np.asarray(y))):
+                out.append(f'step {k}: {f}')
+    return out
+
+
+@pytest.fixture(scope='module', params=list(SENSOR_PRESETS))
+def route_case(request):
+    return _route_drive(SENSOR_PRESETS[request.param])
+
+
+def test_keyed_rows_equal_the_rows_built_at_every_step_on_a_route(route_case):
+    cfg, drive = route_case
+    keyed = land_vehicle_problem(cfg, drive=drive)[0]
+    fresh = land_vehicle_problem(cfg, drive=drive, distinct_steps=False)[0]
+    assert _differences(keyed, fresh) == []
+
+
+def test_every_sensor_with_rows_has_a_key():
+    """A sensor with reference rows says its key (None would compute every sample's rows
+    again); one without rows has the empty key."""
+    cfg = load_config(preset='map-wander')
+    t = np.zeros(4)
+    ctx = ReferenceContext(cfg=cfg, T=0.5, t=t, speed=t, heading=t, given={}, duration=1.5,
+                           outages=(), lin=None, model=None)
+    for sensor in ctx.sensors():
+        has_rows = type(sensor).reference_step is not Sensor.reference_step
+        if not has_rows:
+            assert sensor.step_key(ctx, 3) == ()
+        else:
+            assert type(sensor).step_key is not Sensor.step_key, sensor.name
+
+
+def test_a_key_without_the_road_heading_is_caught(monkeypatch):
+    """The map row's key without the road heading: steps on different roads with the
+    same schedule and map bias would share a row; the comparison above sees it."""
+    cfg, drive = _route_drive('map-wander')
+
+    def without_road(self, ctx, k):
+        rows = ctx.drive.map_rows
+        return bool(rows.measured[k]), rows.dz[k].tobytes()
+
+    monkeypatch.setattr(map_matching.MapMatching, 'step_key', without_road)
+    keyed = land_vehicle_problem(cfg, drive=drive)[0]
+    fresh = land_vehicle_problem(cfg, drive=drive, distinct_steps=False)[0]
+    assert any(d.endswith('H_r') for d in _differences(keyed, fresh))
+
+
+def test_a_piecewise_constant_nominal_computes_few_rows():
+    """sa-on: the sensors' rows of the 3001 steps are computed for three keys (the
+    first sample without a count, fixes, the outage)."""
+    from lvnav_fusion.analysis import reference_system
+
+    calls = []
+    real = reference_system._measurement_rows
+
+    def counted(ctx, k, m):
+        calls.append(k)
+        return real(ctx, k, m)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(reference_system, '_measurement_rows', counted)
+    try:
+        problem = land_vehicle_problem(load_config(preset='sa-on'))[0]
+    finally:
+        mp.undo()
+    assert len(problem.steps) == 3001 and len(calls) <= 4
