@@ -44,6 +44,7 @@ ALLOWED = {
                                  'rows of the linearized filter (helper H2)'),
     'montecarlo/budget_check.py': ({'odometer'}, 'the odometer input option (helper H2)'),
     'montecarlo/ekf_consistency.py': ({'gps', 'map'}, 'fix records of the start (helper H2)'),
+    'montecarlo/batch_fusion.py': ({'map'}, "'map' the frame of the runs it takes (issue 15)"),
 }
 
 

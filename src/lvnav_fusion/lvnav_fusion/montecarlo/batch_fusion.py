@@ -35,8 +35,12 @@ from lvnav_fusion.estimator.fusion import FusionCore
 from lvnav_fusion.estimator.records import Measurement
 from lvnav_fusion.estimator.recovery import reset_to_fix
 from lvnav_fusion.montecarlo.batch_ekf import BatchEKF, BatchUpdate
+from lvnav_fusion.sensors import gps, gyro, odometer
 from lvnav_fusion.sensors.gyro import GyroParams
 from lvnav_fusion.sensors.odometer import COUNT_MODULUS, PULSE_RATE_WEIGHT, OdometerParams
+
+#: The record kinds the batch applies (their sensors' own names).
+GYRO, ODOMETER, GPS = gyro.SENSOR.name, odometer.NAME, gps.NAME
 
 __all__ = ['BatchFusion', 'Streams', 'apply_record', 'sim_streams']
 
@@ -72,7 +76,7 @@ def _gps(chunk, cfg) -> tuple[np.ndarray, np.ndarray] | None:
 
 #: The record kinds the batch applies, with their records from a chunk (the values of
 #: each sensor's ``sim_records``, as arrays: a test compares them).
-_STREAMS = {'gyro': _gyro, 'odometer': _odometer, 'gps': _gps}
+_STREAMS = {GYRO: _gyro, ODOMETER: _odometer, GPS: _gps}
 
 
 @dataclass
@@ -102,10 +106,10 @@ def _screen(kind: str, values: np.ndarray, limits) -> np.ndarray:
     """(N,) bool: every record of ``kind`` (values N x count x dim) passes the core's
     screen (``FusionCore.screen``: finite, physical limits, the kind's own check)."""
     ok = np.all(np.isfinite(values), axis=(1, 2))
-    if kind == 'gyro':                 # out_of_range / implausible beyond either limit
+    if kind == GYRO:                 # out_of_range / implausible beyond either limit
         limit = min(limits.gyro_full_scale_rad_s, limits.max_yaw_rate_rad_s)
         ok &= np.all(np.abs(values[..., 0]) <= limit, axis=1)
-    elif kind == 'odometer':
+    elif kind == ODOMETER:
         c = values[..., 0]
         ok &= np.all((c >= 0) & (c < COUNT_MODULUS) & (c == np.floor(c)), axis=1)
     return ok
@@ -184,14 +188,14 @@ class BatchFusion:
         self.first_rejected = np.array([_nan_if_none(a.lockout.first_rejected_s) for a in aux])
         self._departed = np.zeros(len(cores), bool)
         self._unchecked: list[tuple[float, np.ndarray]] = []
-        self.odometer: OdometerParams = model.params['odometer']
+        self.odometer: OdometerParams = model.params[ODOMETER]
         self.limits = first.limits
         self.aiding_timeout_s = first.aiding_timeout_s
         self.reset_after_s = first.reset_after_s
         self._consider = first._consider
-        self._gps_H = model.measure('gps', np.zeros(model.n))[1] if model.gps_mode else None
-        self._R = {k: model.default_R(k) for k in ('odometer', 'gps')
-                   if k == 'odometer' or model.gps_mode}
+        self._gps_H = model.measure(GPS, np.zeros(model.n))[1] if model.gps_mode else None
+        self._R = {k: model.default_R(k) for k in (ODOMETER, GPS)
+                   if k == ODOMETER or model.gps_mode}
         for c in cores:
             c.flush()                                # the innovations so far, final
         self.cores = list(cores)
@@ -199,7 +203,7 @@ class BatchFusion:
         self._tally: dict[tuple[str, str], np.ndarray] = {}
         self._last: dict[str, tuple[np.ndarray, float]] = {}
         self._odo_rows: tuple[float, np.ndarray, np.ndarray] | None = None
-        self._handlers = {'gyro': self._on_rate, 'odometer': self._on_count, 'gps': self._on_fix}
+        self._handlers = {GYRO: self._on_rate, ODOMETER: self._on_count, GPS: self._on_fix}
 
     @staticmethod
     def ready(cores: Sequence[FusionCore]) -> bool:
@@ -265,7 +269,7 @@ class BatchFusion:
         return self.t, self.ekf.x.copy(), P.copy()
 
     def _on_rate(self, stamp: float, values: np.ndarray) -> None:
-        self._count('gyro', True, '')
+        self._count(GYRO, True, '')
 
     def _on_count(self, stamp: float, values: np.ndarray) -> None:
         """``sensors.odometer._on_count`` for every run (Eq. 5.25, 5.28)."""
@@ -274,7 +278,7 @@ class BatchFusion:
         self._unchecked.append((stamp, count))
         interval = stamp - self.count_t
         if interval < float(self.model.period_s) - 1e-6:
-            self._count('odometer', True, '')
+            self._count(ODOMETER, True, '')
             return
         self._check_counts()
         delta = (count - self.count) % COUNT_MODULUS
@@ -283,17 +287,17 @@ class BatchFusion:
         pulses = self.pulse_rate * interval
         self.pulse_rate = self.pulse_rate + PULSE_RATE_WEIGHT * (rate - self.pulse_rate)
         if not self.model.has('odo_sf_bias'):
-            self._count('odometer', True, '')
+            self._count(ODOMETER, True, '')
             return
         distance = delta * p.scale_m
         res = self.ekf.update(distance[:, None], self._odometer_H(pulses, interval),
-                              self._R['odometer'], consider=self._unaided(stamp),
+                              self._R[ODOMETER], consider=self._unaided(stamp),
                               consider_states=self._consider)
         if p.phase:                            # this count's phase d_k (Eq. 3.22)
             i = self.model.index['odo_phase']
             self.ekf.substitute(i, res.H[:, 0, :], -distance, res.accepted)
             self.ekf.restart_state(i, p.noise_m ** 2, ~res.accepted)
-        self._outcome('odometer', stamp, res)
+        self._outcome(ODOMETER, stamp, res)
 
     def _odometer_H(self, pulses: np.ndarray, interval: float) -> np.ndarray:
         """``H`` (N, 1, n) of the odometer's distance (``FilterModel.measure``, Eq. 5.28)
@@ -303,8 +307,8 @@ class BatchFusion:
         key = float(interval)
         if self._odo_rows is None or self._odo_rows[0] != key:
             x0 = np.zeros(self.model.n)
-            H0 = self.model.measure('odometer', x0, pulses=0.0, interval_s=key)[1]
-            H1 = self.model.measure('odometer', x0, pulses=_SLOPE_STEP, interval_s=key)[1]
+            H0 = self.model.measure(ODOMETER, x0, pulses=0.0, interval_s=key)[1]
+            H1 = self.model.measure(ODOMETER, x0, pulses=_SLOPE_STEP, interval_s=key)[1]
             self._odo_rows = (key, H0, (H1 - H0) / _SLOPE_STEP)
         _, H0, dH = self._odo_rows
         return H0 + pulses[:, None, None] * dH
@@ -320,13 +324,13 @@ class BatchFusion:
         """A fix (``sensors.gps._on_fix``, ``FusionCore._recover``): gated update, the
         lock-out clock per run, a reset to the fix when it is due."""
         if self._gps_H is None:
-            self._count('gps', False, 'unused')
+            self._count(GPS, False, 'unused')
             return
-        res = self.ekf.update(values, self._gps_H, self._R['gps'])
+        res = self.ekf.update(values, self._gps_H, self._R[GPS])
         if res.accepted.all():                  # every run fused it: no lock-out
             self.first_rejected.fill(math.nan)
             self.aided_t.fill(stamp)
-            self._outcome('gps', stamp, res)
+            self._outcome(GPS, stamp, res)
             return
         first = self.first_rejected
         first = np.where(res.accepted, math.nan, first)
@@ -335,13 +339,13 @@ class BatchFusion:
                & (stamp - first >= self.reset_after_s))
         for k in np.flatnonzero(due):           # rare: one run at a time, the core's code
             x, P = reset_to_fix(self.model, self.ekf.x[k], self.ekf.P[k], values[k],
-                                self._R['gps'])
+                                self._R[GPS])
             self.ekf.set_run(k, x, P)
         first = np.where(due, math.nan, first)
         self.first_rejected = first
         fused = res.accepted | due
         self.aided_t = np.where(fused, stamp, self.aided_t)
-        self._outcome('gps', stamp, res, reset=due)
+        self._outcome(GPS, stamp, res, reset=due)
 
     # -- counts and innovations ------------------------------------------------------------
     def _count(self, kind: str, accepted: np.ndarray | bool, reason: str,
