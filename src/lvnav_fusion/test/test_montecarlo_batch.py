@@ -18,8 +18,8 @@ import pytest
 from lvnav_fusion.estimator.fusion import records_from_simulation
 from lvnav_fusion.montecarlo import budget_check as mc
 from lvnav_fusion.montecarlo import ekf_consistency as ec
-from lvnav_fusion.montecarlo.batch_fusion import sim_streams
 from lvnav_fusion.montecarlo.run import ekf_states, ekf_states_batch, simulate_seed
+from lvnav_fusion.montecarlo.streams import sim_streams
 from lvnav_sim.config import load_config
 
 TIMES = np.array([5.0, 60.0, 119.5, 150.0, 180.0, 239.5, 240.0])

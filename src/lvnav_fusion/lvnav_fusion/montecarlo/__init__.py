@@ -11,4 +11,10 @@ heading, sensor biases), used by every check:
 - :mod:`.ekf_consistency`: the EKF's NEES/NIS and steady-state accuracy
   (``lvnav montecarlo --check consistency|accuracy``);
 - the sweep's Monte Carlo (:func:`lvnav_fusion.sweep.monte_carlo_errors`).
+
+Both filters run vectorized over the runs (issue 15): the EKF as :mod:`.batch_ekf`
+(``NavigationEKF`` for N runs) under :mod:`.batch_fusion` (``FusionCore``'s record
+handling for N runs on one schedule, :mod:`.streams`), the linearized filter as
+:func:`.linearized.linearized_runs`; the same numbers as one run after the other (a test
+compares them to 1e-9), a run the batch cannot follow goes through the single filter.
 """
