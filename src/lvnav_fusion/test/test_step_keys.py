@@ -99,7 +99,7 @@ def test_a_key_without_the_road_heading_is_caught(monkeypatch):
     assert any(d.endswith('H_r') for d in _differences(keyed, fresh))
 
 
-def test_a_piecewise_constant_nominal_computes_few_rows():
+def test_a_piecewise_constant_nominal_computes_few_rows(monkeypatch):
     """sa-on: the sensors' rows of the 3001 steps are computed for three keys (the
     first sample without a count, fixes, the outage)."""
     from lvnav_fusion.analysis import reference_system
@@ -111,10 +111,6 @@ def test_a_piecewise_constant_nominal_computes_few_rows():
         calls.append(k)
         return real(ctx, k, m)
 
-    mp = pytest.MonkeyPatch()
-    mp.setattr(reference_system, '_measurement_rows', counted)
-    try:
-        problem = land_vehicle_problem(load_config(preset='sa-on'))[0]
-    finally:
-        mp.undo()
+    monkeypatch.setattr(reference_system, '_measurement_rows', counted)
+    problem = land_vehicle_problem(load_config(preset='sa-on'))[0]
     assert len(problem.steps) == 3001 and len(calls) <= 4
