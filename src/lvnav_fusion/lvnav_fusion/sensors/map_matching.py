@@ -150,7 +150,7 @@ class MapMatching(Sensor):
         # the map says "on the centerline": z = 0, the filter predicts its lateral offset
         dz[j] = 0.0 - float(H_f[j] @ xbar)
 
-    def step_key(self, ctx: Any, k: int) -> tuple:
+    def step_key(self, ctx: Any, k: int) -> tuple | bytes:
         """The road heading (the row's normal, Eq. 5.30: ``_measure_cross`` reads the
         state only without one) and a recorded drive's schedule and map bias at ``k``;
         on a preset's road the nominal filter state (``dz`` is its offset)."""
