@@ -341,8 +341,23 @@ def test_monte_carlo_runs_farmed_out_in_batches_equal_the_runs_done_in_one_place
     for point, row in zip(grid(spec), report['rows'], strict=True):
         direct = aggregate_monte_carlo(
             monte_carlo_errors('sa-off', point.overrides, spec.at, [5, 6, 7]), seed=5)
-        assert row['monte_carlo'] == direct
+        # The EKF runs vectorized over a batch's runs: another batch size sums in another
+        # order, so the figures agree to rounding (measured 4e-16), not bit for bit.
+        farmed, here = _leaves(row['monte_carlo']), _leaves(direct)
+        assert [v for v in farmed if isinstance(v, str)] == [
+            v for v in here if isinstance(v, str)]
+        assert [v for v in farmed if not isinstance(v, str)] == pytest.approx(
+            [v for v in here if not isinstance(v, str)], rel=1e-12)
         assert row['monte_carlo']['times_s'] == [19.5, 30.0]
+
+
+def _leaves(tree):
+    """The values of a nested dict/list structure, in order (its keys among them)."""
+    if isinstance(tree, dict):
+        return [v for k in sorted(tree) for v in (k, *_leaves(tree[k]))]
+    if isinstance(tree, list):
+        return [v for item in tree for v in _leaves(item)]
+    return [tree]
 
 
 def test_monte_carlo_failure_fails_the_point_but_keeps_its_budget(client, tmp_path):

@@ -12,7 +12,7 @@ import numpy as np
 from lvnav_fusion.montecarlo.errors import ERRORS, TRACK_ERRORS, display, output_errors
 from lvnav_fusion.montecarlo.run import (
     MonteCarloError,
-    ekf_states,
+    ekf_states_batch,
     evaluation_steps,
     simulate_seed,
     state_names,
@@ -85,10 +85,10 @@ def monte_carlo_errors(preset: str, overrides: Mapping[str, Any],
     try:
         k = evaluation_steps(steps, wanted)
         names = state_names(cfg)
+        chunks = [simulate_seed(cfg, seed) for seed in seeds]
+        estimates = ekf_states_batch(cfg, chunks, steps[k])    # one filter over the runs
         out = []
-        for seed in seeds:
-            chunk = simulate_seed(cfg, seed)
-            estimate = ekf_states(cfg, chunk, steps[k])
+        for chunk, estimate in zip(chunks, estimates, strict=True):
             errors = output_errors(names, estimate, true_states(names, chunk, steps[k]),
                                    MC_STATES)
             errors = display(errors, MC_STATES)
