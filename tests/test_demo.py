@@ -62,6 +62,8 @@ def test_the_report_numbers_are_those_of_lvnav_budget_on_the_same_bag(demo, tmp_
                         '--json', str(js)], check=True, timeout=300)
         direct = json.loads(js.read_text())
         assert direct['time_s'] == t
+        # the loop is closed: map-matching is an aid of the recorded drive's budget
+        assert 'map-matching' in direct['states']['cross_track']['contributions']
         for state, entry in direct['states'].items():
             assert summary[name]['states'][state]['rms'] == pytest.approx(entry['rms'],
                                                                           rel=1e-9)
