@@ -73,6 +73,7 @@ from lvnav_fusion.estimator.ekf import NavigationEKF
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_fusion.estimator.innovation import Innovation
 from lvnav_fusion.estimator.input_limits import InputLimits, check_record
+from lvnav_fusion.estimator.input_timing import input_delays, input_lags
 from lvnav_fusion.estimator.records import Estimate, Measurement, PushResult
 from lvnav_fusion.estimator.recovery import LockoutClock, reset_to_fix
 from lvnav_fusion.estimator.reorder import MAX_RESTART_HELD, Entry, Reordering
@@ -126,8 +127,8 @@ class FusionCore(StartUp, Reordering):
         self.keep_innovations = keep_innovations    # (a node running for days: False)
         self.model = model or FilterModel.from_config(cfg)
         self.ekf = NavigationEKF(self.model, gate_probability=cfg['filter.gate_probability'])
-        self.delay_s = _input_delays(cfg)
-        self.lag_s = _input_lags(cfg)
+        self.delay_s = input_delays(cfg)
+        self.lag_s = input_lags(cfg)
         self.late_s = float(cfg['filter.reorder_window_s']) + max(self.delay_s.values(),
                                                                    default=0.0)
         self.window_s = max([self.late_s, *self.lag_s.values()])   # the history kept
@@ -359,32 +360,6 @@ class FusionCore(StartUp, Reordering):
         aux.lockout = aux.lockout.accepted()
         return PushResult(True, 'reset', result.innovation)
 
-
-
-def _input_delays(cfg: Mapping[str, Any]) -> dict[str, float]:
-    """The latency of each record kind, s: ``fusion.<input>.delay_s`` next to its topic
-    key (``fusion.gps.topic`` -> ``fusion.gps.delay_s``), of the inputs the configuration
-    uses."""
-    out: dict[str, float] = {}
-    for spec in sensors.INPUTS.values():
-        key = spec.topic_key.rsplit('.', 1)[0] + '.delay_s'
-        if key in cfg and spec.selected(cfg):
-            out[spec.kind] = max(out.get(spec.kind, 0.0), float(cfg[key]))
-    return out
-
-
-def _input_lags(cfg: Mapping[str, Any]) -> dict[str, float]:
-    """How late (s behind the newest stamp) each record kind with a
-    ``fusion.<input>.max_lag_s`` above 0 may arrive and still be applied at its stamp (its
-    own reorder window, at least ``filter.reorder_window_s`` plus the delays)."""
-    out: dict[str, float] = {}
-    base = float(cfg['filter.reorder_window_s']) + max(_input_delays(cfg).values(),
-                                                       default=0.0)
-    for spec in sensors.INPUTS.values():
-        key = spec.topic_key.rsplit('.', 1)[0] + '.max_lag_s'
-        if key in cfg and spec.selected(cfg) and float(cfg[key]) > 0.0:
-            out[spec.kind] = max(out.get(spec.kind, base), float(cfg[key]))
-    return out
 
 
 def run_offline(cfg: Mapping[str, Any], records: Iterable[tuple[Measurement, float | None]],
