@@ -14,9 +14,11 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
+from scipy.signal import welch
 from test_fuse_startup import HUSKY, HUSKY_CONFIG
 
 from lvnav_fusion.cli.fuse import fuse_bag
+from lvnav_fusion.ros.mounting import Mount
 from lvnav_sim import bagio
 from lvnav_sim.config import load_config
 from lvnav_sim.frames import enu_from_geodetic
@@ -117,3 +119,37 @@ def test_the_fix_error_is_time_correlated_a_second_order_gauss_markov(husky):
         psds.append(4 * beta ** 3 * sigma ** 2)
     assert np.mean(betas) == pytest.approx(0.185, abs=0.01)     # validation.md's values
     assert np.mean(psds) == pytest.approx(0.072, abs=0.008)
+
+
+def _gauss_markov_fit(x, fs_hz, band_hz=(0.03, 0.5)):
+    """psd q and tau of a first-order Gauss-Markov acceleration, one-sided spectrum
+    2 q / (1/tau^2 + (2 pi f)^2), fitted in log to the Welch spectrum of ``x`` in the band."""
+    f, p = welch(x - x.mean(), fs=fs_hz, nperseg=int(128 * fs_hz), detrend='linear')
+    k = (f >= band_hz[0]) & (f <= band_hz[1])
+    res = least_squares(lambda q: np.log(2 * q[0] / (q[1] ** -2 + (2 * np.pi * f[k]) ** 2))
+                        - np.log(p[k]), [0.05, 1.0], bounds=([1e-6, 0.05], [10.0, 100.0]))
+    return (*res.x, f, p)
+
+
+def test_the_accelerometers_along_track_spectrum_is_a_short_gauss_markov(husky):
+    """The filter-free acceleration model (docs/validation.md): ``/imu/data``'s
+    linear_acceleration through the configured mount, base_link x; its mean (bias and
+    mean tilt) and linear trend removed, the band 0.03-0.5 Hz (below, terrain tilt leaks
+    g sin(pitch); above 0.5 Hz the spectrum is vibration the wheel speed does not see)."""
+    cfg = load_config(None, file=HUSKY_CONFIG)
+    mount = Mount.from_config(cfg, 'gyro').matrix()
+    imu = _series(HUSKY, '/imu/data', lambda m: (
+        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z))
+    base = imu[:, 1:4] @ mount.T
+    assert base[:, 2].mean() == pytest.approx(9.79, abs=0.05)     # +g on base_link z
+    fs_hz = 1 / np.median(np.diff(imu[:, 0]))
+    psd, tau_s, f, p = _gauss_markov_fit(base[:, 0], fs_hz)
+    assert psd == pytest.approx(0.089, rel=0.15)                  # validation.md's values
+    assert tau_s == pytest.approx(0.42, rel=0.15)
+    speed, _, _ = husky
+    _, _, fw, pw = _gauss_markov_fit(np.gradient(speed[:, 1], speed[:, 0]), 10.0)
+    vib, wheel = p[(f > 1) & (f < 4)].mean(), pw[(fw > 1) & (fw < 4)].mean()
+    assert vib > 20 * wheel                                       # vibration, not motion
+    configured = 2 * cfg['filter.acceleration_psd'] / (cfg['filter.acceleration_tau_s'] ** -2
+                                                       + (2 * np.pi * 0.05) ** 2)
+    assert p[(f > 0.03) & (f < 0.1)].mean() < configured / 5      # Table A.1's car: wider
