@@ -23,6 +23,8 @@ from lvnav_sim import bagio
 from lvnav_sim.config import load_config
 from lvnav_sim.frames import enu_from_geodetic
 
+G_M_S2 = 9.81
+
 pytestmark = pytest.mark.slow        # one pass over the 395 s bag
 
 LAGS_S = (0.4, 0.8, 1.2, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0)
@@ -121,35 +123,60 @@ def test_the_fix_error_is_time_correlated_a_second_order_gauss_markov(husky):
     assert np.mean(psds) == pytest.approx(0.072, abs=0.008)
 
 
-def _gauss_markov_fit(x, fs_hz, band_hz=(0.03, 0.5)):
+
+def _spectrum(x, fs_hz):
+    """One-sided Welch spectrum, 128-s segments, mean and linear trend removed per segment
+    (the accelerometer's bias and a slow tilt)."""
+    return welch(x, fs=fs_hz, nperseg=int(128 * fs_hz), detrend='linear')
+
+
+def _level(f, p, lo_hz, hi_hz):
+    return float(p[(f >= lo_hz) & (f < hi_hz)].mean())
+
+
+def _gauss_markov_fit(f, p, band_hz=(0.03, 0.5)):
     """psd q and tau of a first-order Gauss-Markov acceleration, one-sided spectrum
-    2 q / (1/tau^2 + (2 pi f)^2), fitted in log to the Welch spectrum of ``x`` in the band."""
-    f, p = welch(x - x.mean(), fs=fs_hz, nperseg=int(128 * fs_hz), detrend='linear')
+    2 q / (1/tau^2 + (2 pi f)^2), fitted in log to ``p`` in the band."""
     k = (f >= band_hz[0]) & (f <= band_hz[1])
     res = least_squares(lambda q: np.log(2 * q[0] / (q[1] ** -2 + (2 * np.pi * f[k]) ** 2))
                         - np.log(p[k]), [0.05, 1.0], bounds=([1e-6, 0.05], [10.0, 100.0]))
-    return (*res.x, f, p)
+    return tuple(res.x)
 
 
-def test_the_accelerometers_along_track_spectrum_is_a_short_gauss_markov(husky):
-    """The filter-free acceleration model (docs/validation.md): ``/imu/data``'s
-    linear_acceleration through the configured mount, base_link x; its mean (bias and
-    mean tilt) and linear trend removed, the band 0.03-0.5 Hz (below, terrain tilt leaks
-    g sin(pitch); above 0.5 Hz the spectrum is vibration the wheel speed does not see)."""
+def _up_in_sensor(o):
+    """World up in the IMU's frame from its orientation quaternion (third row of R)."""
+    x, y, z, w = o.x, o.y, o.z, o.w
+    return 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+
+
+def test_the_along_track_acceleration_spectrum_from_the_imu_and_the_wheels(husky):
+    """The filter-free acceleration model (docs/validation.md "Acceleration from the
+    IMU"): ``/imu/data``'s linear_acceleration minus g along the IMU's own up vector
+    (its orientation), rotated into base_link by the configured mount, x component,
+    against the wheel speed's derivative: the same level at 0.03-0.3 Hz (two independent
+    sensors), tilt leakage below 0.3 Hz without the gravity removal, vibration above 1 Hz;
+    Table A.1's car model (the configuration's q, tau) has far more power."""
     cfg = load_config(None, file=HUSKY_CONFIG)
     mount = Mount.from_config(cfg, 'gyro').matrix()
     imu = _series(HUSKY, '/imu/data', lambda m: (
-        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z))
-    base = imu[:, 1:4] @ mount.T
-    assert base[:, 2].mean() == pytest.approx(9.79, abs=0.05)     # +g on base_link z
+        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z,
+        *_up_in_sensor(m.orientation)))
+    acc, up = imu[:, 1:4], imu[:, 4:7]
+    assert np.mean(np.sum(acc * up, axis=1)) == pytest.approx(9.80, abs=0.05)
+    assert np.mean(acc @ mount.T, axis=0)[2] == pytest.approx(9.79, abs=0.05)  # base z up
     fs_hz = 1 / np.median(np.diff(imu[:, 0]))
-    psd, tau_s, f, p = _gauss_markov_fit(base[:, 0], fs_hz)
-    assert psd == pytest.approx(0.089, rel=0.15)                  # validation.md's values
-    assert tau_s == pytest.approx(0.42, rel=0.15)
+    f, raw = _spectrum((acc @ mount.T)[:, 0], fs_hz)
+    _, lin = _spectrum(((acc - G_M_S2 * up) @ mount.T)[:, 0], fs_hz)
     speed, _, _ = husky
-    _, _, fw, pw = _gauss_markov_fit(np.gradient(speed[:, 1], speed[:, 0]), 10.0)
-    vib, wheel = p[(f > 1) & (f < 4)].mean(), pw[(fw > 1) & (fw < 4)].mean()
-    assert vib > 20 * wheel                                       # vibration, not motion
-    configured = 2 * cfg['filter.acceleration_psd'] / (cfg['filter.acceleration_tau_s'] ** -2
-                                                       + (2 * np.pi * 0.05) ** 2)
-    assert p[(f > 0.03) & (f < 0.1)].mean() < configured / 5      # Table A.1's car: wider
+    fw, wheel = _spectrum(np.gradient(speed[:, 1], speed[:, 0]), 10.0)
+    level = _level(f, lin, 0.03, 0.3)
+    assert level == pytest.approx(0.014, rel=0.15)                # (m/s^2)^2/Hz
+    assert level == pytest.approx(_level(fw, wheel, 0.03, 0.3), rel=0.3)
+    assert _level(f, raw, 0.03, 0.1) > 2 * _level(f, lin, 0.03, 0.1)       # tilt
+    assert _level(f, lin, 1, 4) > 10 * _level(fw, wheel, 1, 4)             # vibration
+    q, tau_s = _gauss_markov_fit(fw, wheel)                       # the wheels' corner
+    assert tau_s == pytest.approx(0.48, abs=0.08)
+    assert 2 * q * tau_s ** 2 == pytest.approx(level, rel=0.2)
+    tau_c = cfg['filter.acceleration_tau_s']
+    configured = 2 * cfg['filter.acceleration_psd'] / (tau_c ** -2 + (2 * np.pi * 0.05) ** 2)
+    assert configured > 20 * _level(f, lin, 0.03, 0.1)
