@@ -17,6 +17,7 @@ import math
 import numpy as np
 import pytest
 
+from lvnav_mapmatch.matcher import MatcherParams
 from lvnav_mapmatch.synthetic import drive_route
 from lvnav_sim.roadmap import random_route
 from lvnav_sim.testing import launch, stop, wait_until
@@ -106,7 +107,7 @@ def _spur_map(tmp_path):
                      [(ROAD, [1, 2, 3], res), (BRANCH, [2, 4], res)])
 
 
-def _ambiguous_estimates(seed: int = 3, noise_m: float = 1.5):
+def _ambiguous_estimates(seed: int, noise_m: float = 1.5):
     """The vehicle drives East on ROAD (y = 0) from x = -150 m to 495 m. The estimates:
     on the road, then halfway between road and branch (the branch's y / 2) plus white
     noise over AMBIGUOUS_M, back onto the road over BACK_M, on it to the end.
@@ -121,10 +122,10 @@ def _ambiguous_estimates(seed: int = 3, noise_m: float = 1.5):
     return T0_S + np.arange(len(x)) * STEP_M / SPEED_M_S, x, y, heading
 
 
-def _spur_run(ros_context, tmp_path, name, params):
-    """The ambiguous drive through a real node; returns (diagnostics, {stamp: (pose x,
-    pose y, way id, confidence)}, the estimates)."""
-    est = _ambiguous_estimates()
+def _spur_run(ros_context, tmp_path, name, params, seed=0):
+    """The ambiguous drive (noise ``seed``) through a real node; returns (diagnostics,
+    {stamp: (pose x, pose y, way id, confidence)}, the estimates)."""
+    est = _ambiguous_estimates(seed)
     msgs = [_odometry(t, x, y, h, SPEED_M_S) for t, x, y, h in zip(*est, strict=True)]
     probe = _feed(ros_context, tmp_path / f'{name}.log', _spur_map(tmp_path), (LAT0, LON0),
                   msgs, params)
@@ -157,23 +158,29 @@ def test_ambiguous_matches_are_withheld_and_poses_resume(ros_context, tmp_path):
     assert all(all_poses[s][3] <= 0.9 for s in held), [all_poses[s] for s in held]
     assert all(c >= 0.9 for *_, c in poses.values())
     x_at = dict(zip(np.round(t, 3), x, strict=True))
+    # withheld only in the stretch and up to BACK_M (5 estimates) after the estimates are
+    # back on the road; from then on every estimate gets its pose again
+    settled_m = AMBIGUOUS_M[1] + 2 * BACK_M
     held_x = [x_at[s] for s in held]
-    assert AMBIGUOUS_M[0] <= min(held_x) and max(held_x) < AMBIGUOUS_M[1] + BACK_M, held_x
-    resumed = [round(s, 3) for s, xs in zip(t, x, strict=True)
-               if xs >= AMBIGUOUS_M[1] + 2 * BACK_M]
+    assert AMBIGUOUS_M[0] <= min(held_x) and max(held_x) < settled_m, held_x
+    resumed = [round(s, 3) for s, xs in zip(t, x, strict=True) if xs >= settled_m]
     assert all(s in poses for s in resumed), sorted(set(resumed) - set(poses))
-    # not locked at all (acquiring at the start): neither published nor withheld
-    assert len(t) - int(gated['published_poses']) - withheld >= 0
+    # not locked (acquiring: the lock takes lock_min_updates): no pose even ungated
+    acquiring = [round(s, 3) for s in t[:MatcherParams().lock_min_updates - 1]]
+    assert not set(acquiring) & set(all_poses)
+    assert int(open_['published_poses']) <= len(t) - len(acquiring)
 
 
-def test_no_pose_on_the_wrong_road_at_min_confidence(ros_context, tmp_path):
+@pytest.mark.parametrize('seed', [0, 5])
+def test_no_pose_on_the_wrong_road_at_min_confidence(ros_context, tmp_path, seed):
     """Ungated, the same drive feeds poses on the branch (the matcher's best guess while
     the estimates lie between the roads); gated, every pose is on the road the estimates
     were generated on, at the vehicle's cross-track position."""
-    _, all_poses, _ = _spur_run(ros_context, tmp_path, 'open', ['-p', 'min_confidence:=0.0'])
+    _, all_poses, _ = _spur_run(ros_context, tmp_path, 'open', ['-p', 'min_confidence:=0.0'],
+                                seed)
     on_branch = [s for s, p in all_poses.items() if p[2] == BRANCH]
     assert on_branch, 'no pose on the branch without the gate: the drive is not ambiguous'
-    _, poses, _ = _spur_run(ros_context, tmp_path, 'gated', [])
+    _, poses, _ = _spur_run(ros_context, tmp_path, 'gated', [], seed)
     assert poses
     wrong = {s: p for s, p in poses.items() if p[2] != ROAD or abs(p[1]) > 0.5}
     assert not wrong, wrong
