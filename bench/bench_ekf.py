@@ -3,7 +3,11 @@
 - ``ekf_cycles``: one cycle = a 0.1 s prediction with the gyro rate (Eq. 5.3-5.16,
   exact Phi/Q) + one gated GPS update (Joseph form), on the 11-state SA-on baseline.
   Baseline: ``filterpy.kalman.ExtendedKalmanFilter`` running the same matrices
-  (``predict`` + ``update``, no gate), measured here. Aim: 20,000 cycles/s.
+  (``predict`` + ``update``, no gate), measured here. Aim (issue 15): 50,000 cycles/s.
+  The fix is the filter's own position plus white noise while the filter estimates
+  an SA bias: after a few hundred cycles the gate rejects most of them (the count
+  fused is in the 'what' text). ``ekf_cycles_all_fused``: the same with the fix
+  ``h(x)`` plus the noise, every update fused (like filterpy, which does not gate).
 - ``montecarlo_sa_off_100``: ``lvnav montecarlo --preset sa-off --runs 100`` (the
   default: both filters, one process, 1500 s runs, the budget included), the EKF
   vectorized over the runs (``montecarlo.batch_fusion``). Aim (issue 15): under 20 s.
@@ -18,8 +22,10 @@
   1 Hz in real time for 20 s; latency = receipt of ``/lvnav/fusion/odometry`` stamped
   like an input minus that input's publish time (both on the probe's monotonic clock;
   includes two DDS hops on loopback and the probe's own executor: an upper bound of the
-  node's latency). Aim: p99 under 2 ms. ``ekf_node_latency_p99_fix_stamps``: the same
-  over the 2 % of samples whose stamp also carries a fix, a compass heading and an
+  node's latency). Aim (issue 15): p99 within 1.5x the relay's p99 measured in the same
+  run (the baseline of the p99 rows; the earlier aim was 2 ms); the 'what' text of
+  ``ekf_node_latency_p99`` says whether it is met. ``ekf_node_latency_p99_fix_stamps``:
+  the same over the 2 % of samples whose stamp also carries a fix, a compass heading and an
   odometer count (the gyro sample completes them: four inputs applied, then published).
   ``ekf_node_callback_p50/p99``: the node's own figures from ``/diagnostics`` (callback
   entry of the last input -> estimate published; the filter work without DDS). The node
@@ -52,21 +58,28 @@ SKIPPED: list[str] = []
 LOG_PATH = None   # set to a Path to keep ekf_node's log
 
 
-def _cycles() -> tuple[float, float]:
+def _cycles() -> tuple[float, int, float, float]:
+    """``(cycles/s, updates fused, cycles/s with every update fused, filterpy's)``."""
     from filterpy.kalman import ExtendedKalmanFilter
 
     model = FilterModel.from_config(load_config('sa-on'))
     x0 = np.zeros(model.n)
     x0[2] = 10.0
-    ekf = NavigationEKF(model, x0)
     rng = np.random.default_rng(1)
     noise = rng.normal(0.0, 1.4, (20000, 2))
-    n = 20000
-    t0 = time.perf_counter()
-    for k in range(n):
-        ekf.predict(1e-3, 0.1)
-        ekf.update('gps', ekf.x[:2] + noise[k])
-    ours = n / (time.perf_counter() - t0)
+    H = model.measure('gps', x0)[1]
+    rates = []
+    for consistent in (False, True):
+        ekf = NavigationEKF(model, x0)
+        n, fused = 20000, 0
+        t0 = time.perf_counter()
+        for k in range(n):
+            ekf.predict(1e-3, 0.1)
+            fused += ekf.update('gps', (H @ ekf.x if consistent else ekf.x[:2])
+                                + noise[k]).accepted
+        rates.append(n / (time.perf_counter() - t0))
+        if not consistent:
+            fused_gated = fused
     ref = ExtendedKalmanFilter(dim_x=model.n, dim_z=2)
     ref.x, ref.P = x0.reshape(-1, 1), model.initial_covariance()
     R = model.default_R('gps')
@@ -80,7 +93,7 @@ def _cycles() -> tuple[float, float]:
         ref.update((ref.x[:2, 0] + noise[k]).reshape(-1, 1), lambda _x, H=H: H,
                    lambda _x, h=h: h.reshape(-1, 1), R=R)
     base = m / (time.perf_counter() - t0)
-    return ours, base
+    return rates[0], fused_gated, rates[1], base
 
 
 def _offline_hour() -> tuple[float, int]:
@@ -259,6 +272,16 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
     return out
 
 
+def _aim(p99_ms: float, relay_p99_ms: float | None) -> str:
+    """Whether a p99 meets issue 15's aim, within 1.5x the relay's p99 of the same run
+    (and how it stands against the earlier 2 ms aim)."""
+    two = 'under' if p99_ms < 2.0 else 'over'
+    if not relay_p99_ms:
+        return f'no relay figure for the 1.5x aim; {two} 2 ms'
+    met = 'met' if p99_ms <= 1.5 * relay_p99_ms else 'NOT met'
+    return f'aim <= 1.5x relay ({1.5 * relay_p99_ms:.3g} ms) {met}; {two} 2 ms'
+
+
 def _numpy_reference_us() -> float:
     """Time of one 11x11 triple product (us): how loaded the machine is right now
     (about 1.5 us on an idle core of this machine)."""
@@ -273,11 +296,16 @@ def _numpy_reference_us() -> float:
 def run() -> dict[str, dict]:
     """The benchmarks (see the module docstring)."""
     ref = _numpy_reference_us()
-    ours, base = _cycles()
+    ours, fused, all_fused, base = _cycles()
     out = {'ekf_cycles': {'value': ours, 'unit': 'cycles/s', 'baseline': base,
                           'ratio': ours / base,
-                          'what': 'predict 0.1 s + gated GPS update; baseline filterpy EKF '
-                                  'with the same matrices (aim 20,000/s)'}}
+                          'what': f'predict 0.1 s + gated GPS update ({fused}/20000 fused); '
+                                  'baseline filterpy EKF with the same matrices (aim '
+                                  '50,000/s)'},
+           'ekf_cycles_all_fused': {'value': all_fused, 'unit': 'cycles/s', 'baseline': base,
+                                    'ratio': all_fused / base,
+                                    'what': 'the same, the fix h(x) + noise: every update '
+                                            'fused; baseline filterpy'}}
     out.update(_montecarlo())
     seconds, n = _offline_hour()
     out['ekf_offline_hour'] = {'value': seconds, 'unit': 's', 'baseline': 3.0,
@@ -305,13 +333,16 @@ def run() -> dict[str, dict]:
             'ratio': lat['p50'] / base50 if base50 else None,
             'what': f"gyro 50 Hz publish -> estimate received ({lat['n']:.0f} samples); "
                     'baseline = the relay'}
+        base99 = floor['p99'] if floor else None
         out['ekf_node_latency_p99'] = {
-            'value': lat['p99'], 'unit': 'ms', 'baseline': 2.0, 'ratio': lat['p99'] / 2.0,
-            'what': 'p99 of the same; baseline = the 2 ms aim'}
+            'value': lat['p99'], 'unit': 'ms', 'baseline': base99,
+            'ratio': lat['p99'] / base99 if base99 else None,
+            'what': f'p99 of the same; baseline = the relay p99; {_aim(lat["p99"], base99)}'}
         out['ekf_node_latency_p99_fix_stamps'] = {
-            'value': lat['p99_fix'], 'unit': 'ms', 'baseline': 2.0,
-            'ratio': lat['p99_fix'] / 2.0,
-            'what': f"p99 over the {lat['n_fix']:.0f} stamps with a fix, heading and count"}
+            'value': lat['p99_fix'], 'unit': 'ms', 'baseline': base99,
+            'ratio': lat['p99_fix'] / base99 if base99 else None,
+            'what': f"p99 over the {lat['n_fix']:.0f} stamps with a fix, heading and count; "
+                    'baseline = the relay p99'}
         for q in ('p50', 'p99'):
             if f'node_latency_{q}_ms' in lat:
                 v = lat[f'node_latency_{q}_ms']
@@ -326,9 +357,11 @@ def run() -> dict[str, dict]:
             'ratio': lat['tf_p50'] / base50 if base50 else None,
             'what': f"gyro publish -> /tf of that stamp received ({lat['tf_n']:.0f}); "
                     'baseline = the relay'}
+        base99 = floor['p99'] if floor else None
         out['ekf_node_tf_latency_p99'] = {
-            'value': lat['tf_p99'], 'unit': 'ms', 'baseline': 2.0,
-            'ratio': lat['tf_p99'] / 2.0, 'what': 'p99 of the same; baseline = the 2 ms aim'}
+            'value': lat['tf_p99'], 'unit': 'ms', 'baseline': base99,
+            'ratio': lat['tf_p99'] / base99 if base99 else None,
+            'what': f'p99 of the same; baseline = the relay p99; {_aim(lat["tf_p99"], base99)}'}
     if tf_off is not None:
         for q in ('p50', 'p99'):
             base = lat[q] if lat else None

@@ -149,3 +149,34 @@ def test_restart_state_makes_an_independent_fresh_draw():
     ekf.restart_state(i, 0.01)
     assert ekf.x[i] == 0.0 and ekf.P[i, i] == 0.01
     assert np.count_nonzero(ekf.P[i]) == 1 and np.count_nonzero(ekf.P[:, i]) == 1
+
+
+@pytest.mark.parametrize('preset', ['sa-on', 'dgps', 'compass-8deg'])
+def test_covariance_step_and_update_equal_the_textbook_products_bit_for_bit(preset):
+    """The hot path (issue 15: Phi, Q without B, S^-1 on floats, cached H) computes the
+    same products as ``FilterModel.transition`` and the textbook Joseph form, exactly."""
+    ekf = _ekf(preset)
+    rng = np.random.default_rng(11)
+    ekf.x[4], ekf.x[5] = 1.2, 1e-3
+    for _ in range(20):
+        x, P = ekf.x.copy(), ekf.P.copy()
+        omega = rng.normal(0.0, 0.05)
+        ekf.predict(omega, 0.1)
+        Phi, Q, _ = ekf.model.transition(x, omega, 0.1)
+        P = Phi @ P @ Phi.T + Q
+        assert np.array_equal(ekf.P, 0.5 * (P + P.T))
+        x, P = ekf.x.copy(), ekf.P.copy()
+        h, H = ekf.model.measure('gps', x)
+        R = ekf.model.default_R('gps')
+        z = h + rng.normal(0.0, 1.0, 2)
+        rec = ekf.update('gps', z)
+        PHT = P @ H.T
+        S = H @ PHT + R
+        K = PHT @ (np.array([[S[1, 1], -S[0, 1]], [-S[1, 0], S[0, 0]]])
+                       / (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]))
+        A = np.eye(len(x)) - K @ H
+        P = A @ P @ A.T + K @ R @ K.T
+        x = x + K @ (z - h)
+        x[4] = (x[4] + np.pi) % (2 * np.pi) - np.pi
+        assert rec.accepted and np.array_equal(rec.S, S)
+        assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, 0.5 * (P + P.T))

@@ -48,6 +48,18 @@ from lvnav_sim.frames import wrap_angle
 
 __all__ = ['NavigationEKF', 'residual']
 
+_F8 = np.dtype(np.float64)
+_THETA = int(State.THETA)
+
+
+def _floats(a: Any, ndim: int) -> np.ndarray:
+    """``a`` as a float array of at least ``ndim`` (1 or 2) dimensions; an array that is
+    one already is returned as it is (no copy, as ``np.asarray``)."""
+    if type(a) is np.ndarray and a.ndim == ndim and a.dtype == _F8:
+        return a
+    a = np.asarray(a, dtype=float)
+    return np.atleast_1d(a) if ndim == 1 else np.atleast_2d(a)
+
 
 def residual(sensor: str, z: np.ndarray, h: np.ndarray) -> np.ndarray:
     """``z - h(x)``; residuals of angular kinds (headings) wrapped into [-pi, pi) (the
@@ -67,7 +79,7 @@ class NavigationEKF:
         chi2_threshold(gate_probability, 1)      # validates the probability
         self.gate_probability = float(gate_probability)
         self._I = np.eye(model.n)
-        self._H: dict[str, np.ndarray] = {}
+        self._H: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}   # H, H^T, angular
         self._R: dict[str, np.ndarray] = {}
         self.reset(x0, P0)
 
@@ -163,14 +175,24 @@ class NavigationEKF:
         if self._pending_x is None or dt <= 0.0:
             return
         omega = self._pending_turn / dt
-        Phi, Q, B = self.model.transition(self._pending_x, omega, dt)
         if self._pending_noise:            # Q's gyro term is sigma^2(dt) B B^T (Eq. 5.22)
+            Phi, Q, B = self.model.transition(self._pending_x, omega, dt)
             Q = Q + (self._pending_noise / (dt * dt)) * (B @ B.T)
+        else:
+            Phi, Q = self._transition(omega, dt)
         self.P_prior = P = Phi @ self._P @ Phi.T + Q
         self._P = 0.5 * (P + P.T)
         self.x_prior = self.x.copy()
         self._pending_x = None
         self._pending_dt = self._pending_turn = self._pending_noise = 0.0
+
+    def _transition(self, omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``FilterModel.transition``'s ``Phi``, ``Q`` (the same products, bit for bit) at
+        the pending interval's start, without its ``B``."""
+        model, n = self.model, self.model.n
+        phi_b, q_b, _ = model._rotation_basis(dt)
+        w = model.transition_weights(*model.transition_point(self._pending_x, omega, dt))
+        return np.dot(w[:12], phi_b).reshape(n, n), np.dot(w, q_b).reshape(n, n)
 
     # -- measurement update -------------------------------------------------------------------
     def update(self, sensor: str, z: np.ndarray | float, R: np.ndarray | None = None,
@@ -184,59 +206,62 @@ class NavigationEKF:
         consider states: their rows of the gain are zero; the Joseph form gives the exact
         covariance for any gain, so their variance and correlations stay right).
         """
-        model = self.model
-        z = np.atleast_1d(np.asarray(z, dtype=float))
+        z = _floats(z, 1)
         if R is None:
             R = self._R.get(sensor)
             if R is None:
-                R = self._R[sensor] = model.default_R(sensor)
+                R = self._R[sensor] = self.model.default_R(sensor)
         else:
-            R = np.atleast_2d(np.asarray(R, dtype=float))
-        P = self.P
-        H = self._H.get(sensor)            # linear kinds: H does not depend on x
-        if H is None:
-            h, H = model.measure(sensor, self.x, **measure_kwargs)
+            R = _floats(R, 2)
+        if self._pending_x is not None:
+            self._propagate_covariance()
+        fixed = self._H.get(sensor)        # linear kinds: H does not depend on x
+        if fixed is None:
+            h, H = self.model.measure(sensor, self.x, **measure_kwargs)
+            y = residual(sensor, z, h)
+            HT = H.T
             if sensors.kind(sensor).fixed_jacobian:
-                self._H[sensor] = H
+                self._H[sensor] = (H, HT, sensors.kind(sensor).angular)
         else:
-            h = H @ self.x
-        y = residual(sensor, z, h)
-        PHT = P @ H.T
+            H, HT, angular = fixed
+            y = z - H @ self.x             # residual() without its lookups
+            if angular:
+                y = wrap_angle(y)
+        PHT = self._P @ HT
         S = H @ PHT + R
         value, threshold, ok = gate(y, S, self.gate_probability)
         reason = '' if ok else 'gate'
         if ok:
             reason = self._fuse(y, H, R, PHT, S, consider)
             ok = reason == ''
-        rec = Innovation(sensor=sensor, stamp=float(stamp), z=z, R=R, innovation=y, S=S,
-                         nis=value, threshold=threshold, accepted=ok, reason=reason)
+        rec = Innovation(sensor, float(stamp), z, R, y, S, value, threshold, ok, reason)
         self.last[sensor] = rec
         return rec
 
     def _fuse(self, y: np.ndarray, H: np.ndarray, R: np.ndarray, PHT: np.ndarray,
               S: np.ndarray, consider: tuple[int, ...] = ()) -> str:
-        if S.shape == (1, 1):
+        m = S.shape[0]
+        if m == 1:
             K = PHT / S[0, 0]                                   # Kalman gain
-        elif S.shape == (2, 2):
-            a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+        elif m == 2:                                            # S^-1 on Python floats
+            (a, b), (c, d) = S.tolist()
             det = a * d - b * c
             if not det > 0.0:
                 return 'numerical'
-            K = PHT @ (np.array([[d, -b], [-c, a]]) / det)
+            K = PHT @ np.array(((d / det, -b / det), (-c / det, a / det)))
         else:
             try:
                 K = np.linalg.solve(S, PHT.T).T
             except np.linalg.LinAlgError:
                 return 'numerical'
-        if consider:
-            K = K.copy()
+        if consider:                                            # K is a new array here
             K[list(consider), :] = 0.0
         x = self.x + K @ y
         A = self._I - K @ H
         P = A @ self._P @ A.T + K @ R @ K.T                     # Joseph form
         P = 0.5 * (P + P.T)
-        if not math.isfinite(float(x.sum()) + float(P.sum())):   # any NaN/inf in x or P
+        if not math.isfinite(x.sum() + P.sum()):                # any NaN/inf in x or P
             return 'numerical'
-        x[State.THETA] = wrap_angle(float(x[State.THETA]))
+        x[_THETA] = wrap_angle(x.item(_THETA))
         self.x, self._P, self.y, self.S, self.K = x, P, y, S, K
         return ''

@@ -116,6 +116,8 @@ __all__ = [
     'nominal_gyro_scale_factor',
 ]
 
+_B_WEIGHTS = np.array([0, 1, 2, 6, 7, 8])   # B's terms of transition_weights: 1, V times w[:3]
+
 
 @dataclass(frozen=True)
 class KinematicParams:
@@ -329,14 +331,23 @@ class FilterModel:
                       dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`transition` at its :meth:`transition_point` ``(V, th_mid)``."""
         phi_b, q_b, b_b = self._rotation_basis(dt)
-        s, c = math.sin(th_mid), math.cos(th_mid)
-        w = (1.0, s, c, s * s, s * c, c * c)
-        wv = w + tuple(V * v for v in w)
+        w = self.transition_weights(V, th_mid)
         n = self.n
-        Phi = np.dot(wv, phi_b).reshape(n, n)
-        Q = np.dot(wv + tuple(V * V * v for v in w), q_b).reshape(n, n)
-        B = np.dot(wv[:3] + wv[6:9], b_b).reshape(n, 1)
+        Phi = np.dot(w[:12], phi_b).reshape(n, n)
+        Q = np.dot(w, q_b).reshape(n, n)
+        B = np.dot(w[_B_WEIGHTS], b_b).reshape(n, 1)
         return Phi, Q, B
+
+    @staticmethod
+    def transition_weights(V: float, th_mid: float) -> np.ndarray:
+        """The coefficients of :meth:`_rotation_basis` at ``(V, th_mid)``: ``w = (1, s, c,
+        s^2, s c, c^2)`` then ``V w``, ``V^2 w`` (18,): ``Phi = w[:12] . phi_b``, ``Q = w .
+        q_b``, ``B = w[0, 1, 2, 6, 7, 8] . b_b``."""
+        s, c = math.sin(th_mid), math.cos(th_mid)
+        ss, sc, cc = s * s, s * c, c * c
+        V2 = V * V
+        return np.array((1.0, s, c, ss, sc, cc, V, V * s, V * c, V * ss, V * sc, V * cc,
+                         V2, V2 * s, V2 * c, V2 * ss, V2 * sc, V2 * cc))
 
     def _rotation_basis(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pieces of :meth:`_error_discrete` rotated to the global frame, as bases in

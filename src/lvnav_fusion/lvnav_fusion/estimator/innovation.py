@@ -18,6 +18,8 @@ import numpy as np
 
 __all__ = ['Innovation', 'chi2_threshold', 'gate', 'nis']
 
+_F8 = np.dtype(np.float64)
+
 
 class Innovation(NamedTuple):
     """The outcome of one measurement update (PX4's EstimatorAidSource in spirit).
@@ -67,15 +69,23 @@ def chi2_threshold(probability: float, dof: int) -> float:
     return float(chi2.ppf(probability, dof))
 
 
+def _as_vector(innovation: np.ndarray) -> np.ndarray:
+    """``innovation`` as a 1-D float array (itself when it is one already)."""
+    if type(innovation) is np.ndarray and innovation.ndim == 1 and innovation.dtype == _F8:
+        return innovation
+    return np.atleast_1d(np.asarray(innovation, dtype=float))
+
+
 def nis(innovation: np.ndarray, S: np.ndarray) -> float:
     """Normalized innovation squared ``y^T S^-1 y`` (``inf`` if ``S`` is not positive
-    definite)."""
-    y = np.atleast_1d(np.asarray(innovation, dtype=float))
-    S = np.atleast_2d(np.asarray(S, dtype=float))
+    definite); 1- and 2-D measurements in closed form on Python floats."""
+    y = _as_vector(innovation)
+    if not (type(S) is np.ndarray and S.ndim == 2 and S.dtype == _F8):
+        S = np.atleast_2d(np.asarray(S, dtype=float))
     if y.size == 1:
         s = float(S[0, 0])
         return float(y[0] * y[0] / s) if s > 0 else float('inf')
-    if y.size == 2:                                   # closed form, on Python floats
+    if y.size == 2:
         (a, b), (c, d) = S.tolist()
         det = a * d - b * c
         if not (a > 0.0 and det > 0.0):
@@ -91,7 +101,9 @@ def nis(innovation: np.ndarray, S: np.ndarray) -> float:
 
 
 def gate(innovation: np.ndarray, S: np.ndarray, probability: float) -> tuple[float, float, bool]:
-    """``(nis, threshold, accepted)``: the one innovation test for every sensor."""
-    value = nis(innovation, S)
-    threshold = chi2_threshold(float(probability), int(np.size(innovation)))
-    return value, threshold, bool(math.isfinite(value) and value <= threshold)
+    """``(nis, threshold, accepted)``: the one innovation test for every sensor (the
+    threshold cached per probability and dimension)."""
+    y = _as_vector(innovation)
+    value = nis(y, S)
+    threshold = chi2_threshold(float(probability), y.size)
+    return value, threshold, value <= threshold and math.isfinite(value)
