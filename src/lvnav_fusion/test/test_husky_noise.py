@@ -180,3 +180,46 @@ def test_the_along_track_acceleration_spectrum_from_the_imu_and_the_wheels(husky
     tau_c = cfg['filter.acceleration_tau_s']
     configured = 2 * cfg['filter.acceleration_psd'] / (tau_c ** -2 + (2 * np.pi * 0.05) ** 2)
     assert configured > 20 * _level(f, lin, 0.03, 0.1)
+
+
+MEASURED_GPS_AND_SPEED = {          # validation.md's --set lines: the fit and the Allan figure
+    'gps.mode': 'sa_off', 'fusion.gps.covariance': 'model', 'filter.gps_noise_rms_m': 0.11,
+    'filter.gps.sa_off.beta_1_s': 0.185, 'filter.gps.sa_off.psd': 0.072,
+    'fusion.speed.covariance': 'model', 'filter.speed_noise_rms_m_s': 0.0154}
+
+
+def _smoothed_path_m(fix, t0, t1):
+    enu = np.asarray(enu_from_geodetic(fix[:, 1], fix[:, 2], fix[:, 3], *fix[0, 1:4]))[:, :2]
+    keep = (fix[:, 0] >= t0) & (fix[:, 0] <= t1)
+    mean = np.column_stack([np.convolve(enu[keep, i], np.ones(5) / 5, 'valid') for i in (0, 1)])
+    return float(np.sum(np.hypot(*np.diff(mean, axis=0).T)))
+
+
+def _wheel_path_m(speed, t0, t1):
+    keep = (speed[:, 0] >= t0) & (speed[:, 0] <= t1)
+    return float(np.trapezoid(speed[keep, 1], speed[keep, 0]))
+
+
+def test_measured_gps_and_speed_models_let_the_scale_factor_take_a_gps_wander(
+        husky, tmp_path):
+    """validation.md "Why the measured speed and GPS models together degrade the track":
+    from 10 to 40 s after the alignment the fixes travel ~13 % farther than the wheels
+    (over the drive, as far); with both measured models the odometer scale-factor state
+    takes that up (> 10 %, twice its 5 % prior sigma) and the north GPS bias state goes
+    beyond twice its 1.7 m sigma to make up the distance."""
+    speed, fix, fused = husky
+    t0 = fused[0, 0]
+    assert _smoothed_path_m(fix, t0 + 10, t0 + 40) > 1.1 * _wheel_path_m(
+        speed, t0 + 10, t0 + 40)
+    whole = _smoothed_path_m(fix, t0, fused[-1, 0]) / _wheel_path_m(speed, t0, fused[-1, 0])
+    assert whole == pytest.approx(1.0, abs=0.02)
+    cfg = load_config(None, file=HUSKY_CONFIG).replace(**MEASURED_GPS_AND_SPEED)
+    report = fuse_bag(HUSKY, tmp_path / 'fused', cfg)
+    assert report['rms_distance_to_fixes_m'] > 3.0
+    errors = _series(tmp_path / 'fused', '/lvnav/fusion/sensor_errors', lambda m: [
+        float({kv.key: kv.value for kv in m.status[0].values}[k]) for k in (
+            'odometer_scale_factor_bias_m_per_pulse', 'gps_bias_north_m')])
+    nominal = cfg['odometer.nominal_scale_factor_m_per_pulse']
+    at_40 = errors[np.searchsorted(errors[:, 0], t0 + 40), 1] / nominal
+    assert at_40 > 2 * cfg['filter.initial.odometer_scale_factor_bias_rms_fraction']
+    assert errors[:, 2].min() < -2 * 1.7
