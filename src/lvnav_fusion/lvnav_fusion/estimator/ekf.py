@@ -189,7 +189,7 @@ class NavigationEKF:
     def _transition(self, omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``FilterModel.transition``'s ``Phi``, ``Q`` (the same products, bit for bit) at
         the pending interval's start, without its ``B``."""
-        model, n = self.model, self.model.n
+        model, n = self.model, self._I.shape[0]
         phi_b, q_b, _ = model._rotation_basis(dt)
         w = model.transition_weights(*model.transition_point(self._pending_x, omega, dt))
         return np.dot(w[:12], phi_b).reshape(n, n), np.dot(w, q_b).reshape(n, n)

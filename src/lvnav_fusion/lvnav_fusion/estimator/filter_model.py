@@ -117,6 +117,7 @@ __all__ = [
 ]
 
 _B_WEIGHTS = np.array([0, 1, 2, 6, 7, 8])   # B's terms of transition_weights: 1, V times w[:3]
+_PX, _PY, _V, _A, _THETA, _BIAS = map(int, State)   # plain ints index faster than the enum
 
 
 @dataclass(frozen=True)
@@ -253,17 +254,17 @@ class FilterModel:
         """
         xs = np.asarray(x, dtype=float)
         out = xs.tolist()                            # scalar work on floats, not array items
-        V, a, th = out[State.V], out[State.A], out[State.THETA]
+        V, a, th = out[_V], out[_A], out[_THETA]
         tau = self.tau_a
         em1 = math.expm1(-dt / tau)                  # e - 1, accurate for small dt
-        out[State.A] = a * (1.0 + em1)
-        out[State.V] = V - a * tau * em1
+        out[_A] = a * (1.0 + em1)
+        out[_V] = V - a * tau * em1
         dist = V * dt + a * tau * (dt + tau * em1)
-        half = 0.5 * (omega_meas - out[State.GYRO_BIAS]) * dt
+        half = 0.5 * (omega_meas - out[_BIAS]) * dt
         chord = dist * (math.sin(half) / half if abs(half) > 1e-9 else 1.0 - half * half / 6.0)
-        out[State.PX] += chord * math.sin(th + half)
-        out[State.PY] += chord * math.cos(th + half)
-        out[State.THETA] = wrap_angle(th + 2.0 * half)
+        out[_PX] += chord * math.sin(th + half)
+        out[_PY] += chord * math.cos(th + half)
+        out[_THETA] = wrap_angle(th + 2.0 * half)
         for op, i, par in self._mean_ops:             # error blocks: their mean Phi x
             if op == 1:                                  # first-order Gauss-Markov
                 out[i] *= math.exp(-dt / par)
@@ -323,9 +324,9 @@ class FilterModel:
                          dt: float) -> tuple[float, float]:
         """``(V, theta_mid)``: mean speed and mid-step heading, all of ``x`` and
         ``omega_meas`` that :meth:`transition` reads (:func:`linearize` caches on it)."""
-        a, tau = float(x[State.A]), self.tau_a
-        V = float(x[State.V]) + a * tau * (1.0 + tau * math.expm1(-dt / tau) / dt)
-        return V, float(x[State.THETA]) + 0.5 * (omega_meas - float(x[State.GYRO_BIAS])) * dt
+        a, tau = float(x[_A]), self.tau_a
+        V = float(x[_V]) + a * tau * (1.0 + tau * math.expm1(-dt / tau) / dt)
+        return V, float(x[_THETA]) + 0.5 * (omega_meas - float(x[_BIAS])) * dt
 
     def transition_at(self, V: float, th_mid: float,
                       dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
