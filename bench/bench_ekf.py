@@ -8,6 +8,7 @@
   an SA bias: after a few hundred cycles the gate rejects most of them (the count
   fused is in the 'what' text). ``ekf_cycles_all_fused``: the same with the fix
   ``h(x)`` plus the noise, every update fused (like filterpy, which does not gate).
+  Each the best of three rounds, the three alternated in each round.
 - ``montecarlo_sa_off_100``: ``lvnav montecarlo --preset sa-off --runs 100`` (the
   default: both filters, one process, 1500 s runs, the budget included), the EKF
   vectorized over the runs (``montecarlo.batch_fusion``). Aim (issue 15): under 20 s.
@@ -58,42 +59,53 @@ SKIPPED: list[str] = []
 LOG_PATH = None   # set to a Path to keep ekf_node's log
 
 
-def _cycles() -> tuple[float, int, float, float]:
-    """``(cycles/s, updates fused, cycles/s with every update fused, filterpy's)``."""
+def _ours(model: FilterModel, x0: np.ndarray, noise: np.ndarray,
+          consistent: bool) -> tuple[float, int]:
+    """``(cycles/s, updates fused)`` of ``NavigationEKF`` over ``noise``'s rows."""
+    H = model.measure('gps', x0)[1]
+    ekf = NavigationEKF(model, x0)
+    fused = 0
+    t0 = time.perf_counter()
+    for k in range(len(noise)):
+        ekf.predict(1e-3, 0.1)
+        fused += ekf.update('gps', (H @ ekf.x if consistent else ekf.x[:2])
+                            + noise[k]).accepted
+    return len(noise) / (time.perf_counter() - t0), fused
+
+
+def _filterpy(model: FilterModel, x0: np.ndarray, noise: np.ndarray) -> float:
+    """Cycles/s of filterpy's EKF with the same matrices (no gate, linear mean)."""
     from filterpy.kalman import ExtendedKalmanFilter
 
-    model = FilterModel.from_config(load_config('sa-on'))
-    x0 = np.zeros(model.n)
-    x0[2] = 10.0
-    rng = np.random.default_rng(1)
-    noise = rng.normal(0.0, 1.4, (20000, 2))
-    H = model.measure('gps', x0)[1]
-    rates = []
-    for consistent in (False, True):
-        ekf = NavigationEKF(model, x0)
-        n, fused = 20000, 0
-        t0 = time.perf_counter()
-        for k in range(n):
-            ekf.predict(1e-3, 0.1)
-            fused += ekf.update('gps', (H @ ekf.x if consistent else ekf.x[:2])
-                                + noise[k]).accepted
-        rates.append(n / (time.perf_counter() - t0))
-        if not consistent:
-            fused_gated = fused
     ref = ExtendedKalmanFilter(dim_x=model.n, dim_z=2)
     ref.x, ref.P = x0.reshape(-1, 1), model.initial_covariance()
     R = model.default_R('gps')
-    m = 5000
     t0 = time.perf_counter()
-    for k in range(m):
+    for k in range(len(noise)):
         Phi, Q, _ = model.transition(ref.x[:, 0], 1e-3, 0.1)
         ref.F, ref.Q = Phi, Q
         ref.predict()
         h, H = model.measure('gps', ref.x[:, 0])
         ref.update((ref.x[:2, 0] + noise[k]).reshape(-1, 1), lambda _x, H=H: H,
                    lambda _x, h=h: h.reshape(-1, 1), R=R)
-    base = m / (time.perf_counter() - t0)
-    return rates[0], fused_gated, rates[1], base
+    return len(noise) / (time.perf_counter() - t0)
+
+
+def _cycles(rounds: int = 3) -> tuple[float, int, float, float]:
+    """``(cycles/s, updates fused of 20,000, cycles/s with every update fused,
+    filterpy's)``: each the best of ``rounds`` rounds, the three alternated (a loaded
+    machine slows them alike)."""
+    model = FilterModel.from_config(load_config('sa-on'))
+    x0 = np.zeros(model.n)
+    x0[2] = 10.0
+    noise = np.random.default_rng(1).normal(0.0, 1.4, (20000, 2))
+    best = [0.0, 0.0, 0.0]
+    for _ in range(rounds):
+        gated, fused = _ours(model, x0, noise, consistent=False)
+        rates = (gated, _ours(model, x0, noise[:10000], consistent=True)[0],
+                 _filterpy(model, x0, noise[:5000]))
+        best = [max(b, r) for b, r in zip(best, rates, strict=True)]
+    return best[0], fused, best[1], best[2]
 
 
 def _offline_hour() -> tuple[float, int]:
