@@ -81,6 +81,7 @@ class NavigationEKF:
         self._I = np.eye(model.n)
         self._H: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}   # H, H^T, angular
         self._R: dict[str, np.ndarray] = {}
+        self._S_inv = np.empty((2, 2))           # scratch of the 2 x 2 gain (never kept)
         self.reset(x0, P0)
 
     # -- state --------------------------------------------------------------------------
@@ -248,7 +249,9 @@ class NavigationEKF:
             det = a * d - b * c
             if not det > 0.0:
                 return 'numerical'
-            K = PHT @ np.array(((d / det, -b / det), (-c / det, a / det)))
+            Si = self._S_inv
+            Si[0, 0], Si[0, 1], Si[1, 0], Si[1, 1] = d / det, -b / det, -c / det, a / det
+            K = PHT @ Si
         else:
             try:
                 K = np.linalg.solve(S, PHT.T).T
