@@ -114,3 +114,21 @@ def test_markdown_to_html_renders_headings_tables_and_code():
     assert '<h1>T</h1>' in html
     assert '<td>1</td><td><strong>2</strong></td>' in html
     assert '<pre><code>x: &lt;1&gt;</code></pre>' in html
+
+
+def test_the_locked_fraction_counts_time_not_poses_when_the_matcher_is_thinned():
+    """The demo's matcher publishes every 0.5 s (match_period_s) while the filter
+    publishes every 0.1 s: locked for the first 60 s of 100 is 60 %, not the 1 in 5
+    estimates that have a pose at their own stamp (the report said 20 %)."""
+    from lvnav_fusion.analysis.report import DriveRecord, Track, mapmatch_result
+
+    fused_t = np.arange(0.0, 100.0, 0.1)
+    matched_t = np.arange(0.0, 60.0, 0.5)
+
+    def track(t):
+        return Track(t=t, east=np.zeros_like(t), north=10.0 * t)
+
+    rec = DriveRecord(config_yaml='', cfg=None, truth=track(fused_t),
+                      truth_yaw=np.full(fused_t.size, 0.5 * np.pi), gps=Track(),
+                      fused=track(fused_t), matched=track(matched_t), health={}, topics={})
+    assert mapmatch_result(rec)['locked_fraction'] == pytest.approx(0.6, abs=0.01)

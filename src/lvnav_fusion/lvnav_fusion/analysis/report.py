@@ -179,18 +179,21 @@ def _rms(x: np.ndarray) -> float | None:
 
 
 def mapmatch_result(rec: DriveRecord) -> dict[str, Any]:
-    """Matched position vs truth: cross-track RMS, fraction of the fused estimates that
-    got a match (the matcher publishes only when locked), the fused track's cross-track
-    RMS over the same stamps for comparison."""
+    """Matched position vs truth: cross-track RMS, fraction of the fused estimates in a
+    locked stretch (the matcher publishes only when locked: a pose within half the fused
+    period, or within the matcher's own publishing interval, the median between poses,
+    when it matches fewer estimates than the filter publishes: ``match_period_s``), the
+    fused track's cross-track RMS over the same stamps for comparison."""
     cross, along = track_errors(rec, rec.matched)
-    fused = rec.fused
+    fused, matched = rec.fused, rec.matched
     locked = 0.0
-    if len(fused) and len(rec.matched):
-        idx = np.clip(np.searchsorted(rec.matched.t, fused.t), 1, len(rec.matched) - 1)
-        near = np.minimum(np.abs(rec.matched.t[idx] - fused.t),
-                          np.abs(rec.matched.t[idx - 1] - fused.t))
+    if len(fused) and len(matched):
+        idx = np.clip(np.searchsorted(matched.t, fused.t), 1, len(matched) - 1)
+        near = np.minimum(np.abs(matched.t[idx] - fused.t),
+                          np.abs(matched.t[idx - 1] - fused.t))
         dt = float(np.median(np.diff(fused.t))) if len(fused) > 1 else 1.0
-        locked = float(np.mean(near <= 0.5 * dt + 1e-6))
+        between = float(np.median(np.diff(matched.t))) if len(matched) > 1 else 0.0
+        locked = float(np.mean(near <= max(0.5 * dt, between) + 1e-6))
     f_cross, _ = track_errors(rec, fused)
     return {'matched_poses': len(rec.matched), 'fused_estimates': len(fused),
             'locked_fraction': locked, 'cross_track_rms_m': _rms(cross),
