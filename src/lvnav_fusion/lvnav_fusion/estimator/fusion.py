@@ -361,7 +361,6 @@ class FusionCore(StartUp, Reordering):
         return PushResult(True, 'reset', result.innovation)
 
 
-
 def run_offline(cfg: Mapping[str, Any], records: Iterable[tuple[Measurement, float | None]],
                 output_period_s: float | None = None,
                 core: FusionCore | None = None) -> tuple[list[Estimate], FusionCore]:
