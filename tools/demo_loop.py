@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from lvnav_sim.frames import yaw_of
+
 WRONG_ROAD_TOL_M = 15.0
 #: Acceptance (issue 13): fused cross-track RMS within this factor of the matched one.
 ACCEPT_FACTOR = 1.5
@@ -47,10 +49,6 @@ def _stamp(msg: Any) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def _yaw(q: Any) -> float:
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-
-
 def _value(msg: Any, key: str) -> float | None:
     for st in msg.status:
         for kv in st.values:
@@ -74,7 +72,7 @@ def read(bag_path: Path, topics: dict[str, str]) -> dict[str, Series]:
             if mm.msgtype.endswith('Odometry'):
                 p = msg.pose.pose
                 rows[name].append((_stamp(msg), p.position.x, p.position.y,
-                                   _yaw(p.orientation)))
+                                   yaw_of(p.orientation)))
             elif mm.msgtype.endswith('PoseWithCovarianceStamped'):
                 p = msg.pose.pose.position
                 rows[name].append((_stamp(msg), p.x, p.y))

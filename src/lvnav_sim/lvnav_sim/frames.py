@@ -16,6 +16,7 @@ numpy only; arguments may be scalars or arrays (broadcast).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -33,6 +34,7 @@ __all__ = [
     'quaternion_from_yaw',
     'wrap_angle',
     'yaw_from_quaternion',
+    'yaw_of',
     'yaw_to_heading',
 ]
 
@@ -77,6 +79,12 @@ def quaternion_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     """The yaw (rad, CCW about ``z``) of a quaternion ``(x, y, z, w)`` (ZYX convention)."""
     return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def yaw_of(q: Any) -> float:
+    """:func:`yaw_from_quaternion` of anything with ``x, y, z, w`` (a
+    ``geometry_msgs/Quaternion`` of rclpy or rosbags)."""
+    return yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 
 def quaternion_from_heading(heading_rad: float) -> tuple[float, float, float, float]:

@@ -23,7 +23,6 @@ The budget is :func:`lvnav_fusion.analysis.budget.compute_bag` /
 from __future__ import annotations
 
 import json
-import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from lvnav_fusion.analysis.report_markdown import (
     report_markdown,
     terminal_summary,
 )
+from lvnav_sim.frames import yaw_of
 
 __all__ = ['REPORT_STATES', 'DriveRecord', 'budget_instants', 'budget_table', 'filter_health',
            'health_table', 'mapmatch_result', 'markdown_to_html', 'read_drive',
@@ -90,10 +90,6 @@ def _stamp(msg: Any, t_ns: int) -> float:
     return st.sec + st.nanosec * 1e-9 if (st.sec or st.nanosec) else t_ns * 1e-9
 
 
-def _yaw(q: Any) -> float:
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-
-
 def read_drive(path: str | Path) -> DriveRecord:
     """Truth, GPS fixes, fused and matched tracks and the ekf_node's last input counts."""
     from lvnav_fusion.analysis.budget import BudgetError
@@ -131,7 +127,7 @@ def read_drive(path: str | Path) -> DriveRecord:
                    '/lvnav/mapmatch/pose': 'matched'}[mm.topic]
             rows[key].append((t, p.x, p.y))
             if key == 'truth':
-                yaw.append((t, _yaw(msg.pose.pose.orientation)))
+                yaw.append((t, yaw_of(msg.pose.pose.orientation)))
         topics = {name: (info.msgtype, info.count) for name, info in bag.topics.items()}
     yaw_a = np.asarray(sorted(yaw)).reshape(-1, 2)
     return DriveRecord(config_yaml=text, cfg=cfg, truth=Track.of(rows['truth']),

@@ -11,6 +11,7 @@ import numpy as np
 
 from lvnav_fusion.analysis.budget.compute import Budget, BudgetError, _ordered
 from lvnav_fusion.analysis.sensitivity import AnalysisSystem, run
+from lvnav_sim.frames import yaw_of
 
 #: Topics whose stamps give the measurement schedule of a recorded drive.
 SCHEDULE_TOPICS = {
@@ -34,17 +35,13 @@ def _stamp_s(msg: Any, log_ns: int) -> float:
     return log_ns * 1e-9
 
 
-def _yaw(q: Any) -> float:
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-
-
 def _read_trajectory(bag: Any, topic: str) -> tuple[list[float], ...]:
     """Stamps, ROS yaw, speed and ENU position of the odometry on ``topic``."""
     ts, yaw, speed, xy = [], [], [], []
     for mm in bag.messages(topics=[topic]):
         od = bag.deserialize(mm.data, mm.msgtype)
         ts.append(_stamp_s(od, mm.t_ns))
-        yaw.append(_yaw(od.pose.pose.orientation))
+        yaw.append(yaw_of(od.pose.pose.orientation))
         speed.append(od.twist.twist.linear.x)
         xy.append((od.pose.pose.position.x, od.pose.pose.position.y))
     return ts, yaw, speed, xy
@@ -62,7 +59,7 @@ def _read_poses(bag: Any):
         msg = bag.deserialize(mm.data, mm.msgtype)
         ts.append(_stamp_s(msg, mm.t_ns))
         xy.append((msg.pose.pose.position.x, msg.pose.pose.position.y))
-        road.append(math.pi / 2 - _yaw(msg.pose.pose.orientation))
+        road.append(math.pi / 2 - yaw_of(msg.pose.pose.orientation))
         cov.append(np.asarray(msg.pose.covariance, float).reshape(6, 6)[:2, :2])
     if not ts:
         return None
