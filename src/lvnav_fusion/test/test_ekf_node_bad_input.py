@@ -17,7 +17,7 @@ import pytest
 from ekf_diagnostics import diagnostic_counts
 
 from lvnav_sim.frames import wrap_angle
-from lvnav_sim.testing import launch, set_stamp, stop, wait_until
+from lvnav_sim.testing import launch, set_stamp, stamp_s, stop, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -34,10 +34,6 @@ def _restamp(data: bytes, t: float) -> bytes:
     sec, nsec = divmod(round(t * 1e9), 10**9)
     return data[:4] + int(sec).to_bytes(4, 'little', signed=True) + \
         int(nsec).to_bytes(4, 'little') + data[12:]
-
-
-def _stamp_of(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 @dataclass
@@ -152,7 +148,7 @@ def replay(drive: Drive, ros_context, tmp_path, bad: list[Event], node_args=(),
 
     def on_odom(m):
         q = m.pose.pose.orientation
-        drive.estimates.append((_stamp_of(m), m.pose.pose.position.x, m.pose.pose.position.y,
+        drive.estimates.append((stamp_s(m), m.pose.pose.position.x, m.pose.pose.position.y,
                                 float(heading_from_quaternion(q.x, q.y, q.z, q.w)),
                                 time.time()))
 

@@ -16,7 +16,7 @@ import pytest
 from test_ekf_node_inputs import IMU_PARAMS, _odom_message
 
 from lvnav_sim.frames import geodetic_from_enu, quaternion_from_yaw
-from lvnav_sim.testing import launch, probe_node, set_stamp, stop, wait_until
+from lvnav_sim.testing import launch, probe_node, set_stamp, stamp_s, stop, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -71,7 +71,6 @@ def _northing_errors(ros_context, tmp_path, delay_s):
                   ros_args=params)
     spin = lambda: ex.spin_once(timeout_sec=0.02)  # noqa: E731
     log = lambda: (tmp_path / 'ekf.log').read_text(errors='replace')  # noqa: E731
-    stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
     last_t = T0 + DURATION_S
     try:
         assert wait_until(lambda: all(p.get_subscription_count() >= 1
@@ -83,15 +82,15 @@ def _northing_errors(ros_context, tmp_path, delay_s):
             if k % 5 == 0 and t - T0 >= LAG_S:        # the position LAG_S before its stamp
                 fix.publish(_fix(NavSatFix, t, V * (t - T0 - LAG_S) + rng.normal(0.0, 1.0)))
             wait_until(lambda: False, 0.01, spin=spin)
-        assert wait_until(lambda: estimates and stamp(estimates[-1]) >= last_t - 1e-6,
+        assert wait_until(lambda: estimates and stamp_s(estimates[-1]) >= last_t - 1e-6,
                           60.0, spin=spin), log()
         assert proc.poll() is None, log()
     finally:
         stop(proc)
         ex.shutdown()
         node.destroy_node()
-    errors = np.array([e.pose.pose.position.y - V * (stamp(e) - T0) for e in estimates
-                       if e.header.frame_id == 'map' and stamp(e) - T0 > SETTLED_S])
+    errors = np.array([e.pose.pose.position.y - V * (stamp_s(e) - T0) for e in estimates
+                       if e.header.frame_id == 'map' and stamp_s(e) - T0 > SETTLED_S])
     assert len(errors) > 100, log()
     return errors, log()
 

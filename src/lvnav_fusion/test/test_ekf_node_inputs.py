@@ -15,7 +15,7 @@ from ekf_diagnostics import diagnostic_counts
 
 from lvnav_fusion.ros.mounting import Mount, quaternion_multiply
 from lvnav_sim.frames import quaternion_from_yaw
-from lvnav_sim.testing import launch, stop, wait_until
+from lvnav_sim.testing import launch, stamp_s, stop, wait_until
 from lvnav_sim.testing import probe_node as _probe
 from lvnav_sim.testing import set_stamp as _stamp
 
@@ -120,7 +120,7 @@ def test_one_imu_feeds_gyro_and_heading_and_its_mount_is_a_parameter(ros_context
     assert int(counts['compass']['accepted']) > 100, counts
     last = estimates[-1]
     assert last.header.frame_id == 'odom'
-    t_last = last.header.stamp.sec + last.header.stamp.nanosec * 1e-9 - 100.0
+    t_last = stamp_s(last) - 100.0
     true_yaw = YAW + YAW_RATE * t_last
     assert abs(math.remainder(_yaw(last) - true_yaw, 2 * math.pi)) < math.radians(2.0)
     assert last.twist.twist.angular.z == pytest.approx(YAW_RATE, abs=0.01)

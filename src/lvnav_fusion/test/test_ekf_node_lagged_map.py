@@ -18,7 +18,7 @@ from ekf_diagnostics import diagnostic_counts
 from test_ekf_node_delay import DATUM, T0, V, _fix, _imu
 from test_ekf_node_inputs import IMU_PARAMS, _odom_message
 
-from lvnav_sim.testing import launch, probe_node, set_stamp, stop, wait_until
+from lvnav_sim.testing import launch, probe_node, set_stamp, stamp_s, stop, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -60,10 +60,9 @@ def _closed_loop(ros_context, tmp_path, extra):
     newest = [-math.inf]
     out_stamps = []
     diags = []
-    stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
     node.create_subscription(Odometry, '/lvnav/fusion/odometry',
-                             lambda m: (out_stamps.append(stamp(m)),
-                                        newest.__setitem__(0, max(newest[0], stamp(m)))), 1000)
+                             lambda m: (out_stamps.append(stamp_s(m)),
+                                        newest.__setitem__(0, max(newest[0], stamp_s(m)))), 1000)
     node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 100)
     params = [*IMU_PARAMS, '-p', 'preset:=sa-off', '-p', 'map_matching.enabled:=true',
               '-p', f'datum.latitude_deg:={DATUM[0]}', '-p', f'datum.longitude_deg:={DATUM[1]}',

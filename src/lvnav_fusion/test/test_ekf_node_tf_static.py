@@ -26,7 +26,7 @@ from test_ekf_node_inputs import (
 from test_ekf_node_inputs import _run as run_inputs
 
 from lvnav_fusion.ros.mounting import TF_MOUNT_KEY, Mount, StaticMounts
-from lvnav_sim.testing import wait_until
+from lvnav_sim.testing import stamp_s, wait_until
 
 IMU_FRAME = 'imu_link'
 Q_YAW = Mount.from_rpy(0.0, 0.0, math.radians(-90.0)).q       # base_link -> imu_plate
@@ -131,7 +131,7 @@ def _run(ros_context, tmp_path, params, tf_static):
 
 def _yaw_error_deg(estimates):
     last = estimates[-1]
-    t_last = last.header.stamp.sec + last.header.stamp.nanosec * 1e-9 - 100.0
+    t_last = stamp_s(last) - 100.0
     return math.degrees(abs(math.remainder(_yaw(last) - (YAW + YAW_RATE * t_last),
                                            2 * math.pi)))
 

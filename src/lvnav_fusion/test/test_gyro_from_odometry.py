@@ -21,6 +21,7 @@ from lvnav_fusion.ros.adapters import to_measurement
 from lvnav_fusion.ros.inputs import topic_inputs
 from lvnav_sim.bagio import jazzy_typestore
 from lvnav_sim.config import load_config
+from lvnav_sim.testing import stamp_s
 
 ODOM = '/husky_velocity_controller/odom'
 #: The Husky without its IMU: speed and yaw rate from the wheel odometry's twist.
@@ -157,10 +158,6 @@ def _node_run(ros_context, tmp_path):
         node.destroy_node()
 
 
-def _stamp(msg):
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
 @pytest.mark.ros
 @pytest.mark.slow
 def test_ekf_node_on_the_husky_topics_without_imu_is_lvnav_fuse(ros_context, tmp_path):
@@ -168,7 +165,7 @@ def test_ekf_node_on_the_husky_topics_without_imu_is_lvnav_fuse(ros_context, tmp
     gyro = counts['gyro']
     assert int(gyro['accepted']) > 0.9 * PLAY_S * 10, (gyro, log)   # the odometry at 10 Hz
     assert int(gyro['rejected']) == 0, gyro
-    node = [(_stamp(m), m.pose.pose.position.x, m.pose.pose.position.y)
+    node = [(stamp_s(m), m.pose.pose.position.x, m.pose.pose.position.y)
             for m in estimates if m.header.frame_id == 'map']
     assert len(node) > 0.5 * PLAY_S * 10, log
     # lvnav fuse over the same part of the bag: the same filter, the same track
@@ -179,7 +176,7 @@ def test_ekf_node_on_the_husky_topics_without_imu_is_lvnav_fuse(ros_context, tmp
     with bagio.BagReader(out) as bag:
         fused = [bag.deserialize(m.data, m.msgtype)
                  for m in bag.messages(topics=['/lvnav/fusion/odometry'])]
-    f = np.array([(_stamp(m), m.pose.pose.position.x, m.pose.pose.position.y)
+    f = np.array([(stamp_s(m), m.pose.pose.position.x, m.pose.pose.position.y)
                   for m in fused if m.header.frame_id == 'map'])
     n = np.array(node)
     n = n[(n[:, 0] >= f[0, 0]) & (n[:, 0] <= f[-1, 0])]

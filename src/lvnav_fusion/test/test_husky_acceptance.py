@@ -14,7 +14,7 @@ from lvnav_fusion.ros.mounting import Mount
 from lvnav_sim import bagio
 from lvnav_sim.config import load_config
 from lvnav_sim.frames import enu_from_geodetic
-from lvnav_sim.testing import repo_data
+from lvnav_sim.testing import repo_data, stamp_s
 
 pytestmark = pytest.mark.slow        # four passes over a 395 s bag
 
@@ -39,7 +39,7 @@ def bag_data():
     with bagio.BagReader(HUSKY) as bag:
         for m in bag.messages():
             msg = bag.deserialize(m.data, m.msgtype)
-            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            t = stamp_s(msg)
             if m.topic == '/imu/data':
                 q, w = msg.orientation, msg.angular_velocity
                 imu.append((t, q.x, q.y, q.z, q.w, w.x, w.y, w.z))

@@ -22,6 +22,7 @@ from lvnav_fusion.ros.mounting import Mount
 from lvnav_sim import bagio
 from lvnav_sim.config import load_config
 from lvnav_sim.frames import enu_from_geodetic
+from lvnav_sim.testing import stamp_s
 
 G_M_S2 = 9.81
 
@@ -30,13 +31,9 @@ pytestmark = pytest.mark.slow        # one pass over the 395 s bag
 LAGS_S = (0.4, 0.8, 1.2, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0)
 
 
-def _stamp(msg):
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
 def _series(bag_path, topic, read):
     with bagio.BagReader(bag_path) as bag:
-        return np.array([(_stamp(msg), *read(msg)) for m in bag.messages(topics=[topic])
+        return np.array([(stamp_s(msg), *read(msg)) for m in bag.messages(topics=[topic])
                          if (msg := bag.deserialize(m.data, m.msgtype)) is not None])
 
 

@@ -134,6 +134,11 @@ def set_stamp(msg, t: float) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(t * 1e9), 10**9)
 
 
+def stamp_s(msg) -> float:
+    """``msg.header.stamp`` in seconds (the inverse of :func:`set_stamp`)."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
 def probe_node(ros_context, name: str):
     """A plain rclpy node in ``ros_context`` with its own single-threaded executor (the
     tests' publisher/subscriber): ``(node, executor)``."""
