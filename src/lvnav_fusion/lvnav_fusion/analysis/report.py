@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from lvnav_fusion.analysis.budget.bag import message_time_s
 from lvnav_fusion.analysis.report_html import markdown_to_html
 from lvnav_fusion.analysis.report_markdown import (
     REPORT_STATES,
@@ -85,11 +86,6 @@ class DriveRecord:
     topics: dict[str, tuple[str, int]]  # topic -> (type, count)
 
 
-def _stamp(msg: Any, t_ns: int) -> float:
-    st = msg.header.stamp
-    return st.sec + st.nanosec * 1e-9 if (st.sec or st.nanosec) else t_ns * 1e-9
-
-
 def read_drive(path: str | Path) -> DriveRecord:
     """Truth, GPS fixes, fused and matched tracks and the ekf_node's last input counts."""
     from lvnav_fusion.analysis.budget import BudgetError
@@ -117,7 +113,7 @@ def read_drive(path: str | Path) -> DriveRecord:
                             kv.key: int(float(kv.value)) for kv in st.values
                             if re.fullmatch(r'-?[0-9.]+', kv.value)}
                 continue
-            t = _stamp(msg, mm.t_ns)
+            t = message_time_s(msg, mm.t_ns)
             if mm.topic == '/lvnav/gps/fix':
                 e, n = datum.to_enu(msg.latitude, msg.longitude)
                 rows['gps'].append((t, float(e), float(n)))

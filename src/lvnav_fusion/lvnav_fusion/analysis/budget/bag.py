@@ -26,7 +26,9 @@ TRAJECTORY_TOPICS = ('/lvnav/truth/odometry', '/lvnav/fusion/odometry')
 MAP_POSE_TOPIC = '/lvnav/mapmatch/pose'
 
 
-def _stamp_s(msg: Any, log_ns: int) -> float:
+def message_time_s(msg: Any, log_ns: int) -> float:
+    """A bag message's time (s): its header stamp, or its log time when it has no header
+    or a zero stamp."""
     header = getattr(msg, 'header', None)
     if header is not None:
         st = header.stamp
@@ -40,7 +42,7 @@ def _read_trajectory(bag: Any, topic: str) -> tuple[list[float], ...]:
     ts, yaw, speed, xy = [], [], [], []
     for mm in bag.messages(topics=[topic]):
         od = bag.deserialize(mm.data, mm.msgtype)
-        ts.append(_stamp_s(od, mm.t_ns))
+        ts.append(message_time_s(od, mm.t_ns))
         yaw.append(yaw_of(od.pose.pose.orientation))
         speed.append(od.twist.twist.linear.x)
         xy.append((od.pose.pose.position.x, od.pose.pose.position.y))
@@ -57,7 +59,7 @@ def _read_poses(bag: Any):
     ts, xy, road, cov = [], [], [], []
     for mm in bag.messages(topics=[MAP_POSE_TOPIC]):
         msg = bag.deserialize(mm.data, mm.msgtype)
-        ts.append(_stamp_s(msg, mm.t_ns))
+        ts.append(message_time_s(msg, mm.t_ns))
         xy.append((msg.pose.pose.position.x, msg.pose.pose.position.y))
         road.append(math.pi / 2 - yaw_of(msg.pose.pose.orientation))
         cov.append(np.asarray(msg.pose.covariance, float).reshape(6, 6)[:2, :2])
@@ -98,7 +100,7 @@ def drive_from_bag(path: str, cfg: Mapping[str, Any], recover: bool = False,
         stamps: dict[str, list[float]] = {}
         for sensor, tp in SCHEDULE_TOPICS.items():
             if tp in bag.topics:
-                stamps[sensor] = [_stamp_s(bag.deserialize(mm.data, mm.msgtype), mm.t_ns)
+                stamps[sensor] = [message_time_s(bag.deserialize(mm.data, mm.msgtype), mm.t_ns)
                                   for mm in bag.messages(topics=[tp])]
         poses = _read_poses(bag) if with_map else None
         if problems is not None:
