@@ -25,6 +25,8 @@ pytestmark = pytest.mark.ros
 LAG_S = 1.2              # > filter.reorder_window_s (1 s in IMU_PARAMS), < the
                          # merge's input_merge_max_wait_s (2 s)
 DURATION_S = 60.0
+IN_FLIGHT_S = 1.0        # data s published ahead of the filter's output at most (the
+                         # output holds for the next 2 Hz fix: 0.5 s behind when on time)
 
 
 def _pose(Pose, t):
@@ -82,6 +84,12 @@ def _closed_loop(ros_context, tmp_path, extra):
             if k % 5 == 0:
                 fix.publish(_fix(NavSatFix, t, V * (t - T0) + rng.normal(0.0, 1.0)))
             wait_until(lambda: False, 0.01, spin=spin)
+            # flow control: never more than IN_FLIGHT_S of data ahead of the filter's
+            # output, so that a loaded machine slowing one topic cannot put it
+            # input_merge_max_wait_s behind the others (then it stops holding them back
+            # and its late records are rightly stale: the node's rule, not this test's)
+            wait_until(lambda t=t: newest[0] >= t - IN_FLIGHT_S or newest[0] == -math.inf,
+                       30.0, spin=spin)
             while newest[0] >= next_pose + LAG_S:     # the matcher's pose, LAG_S late
                 pose.publish(_pose(PoseWithCovarianceStamped, next_pose))
                 sent.append(next_pose)
