@@ -1,12 +1,12 @@
 """The latency benchmark's baseline: a node that does nothing but answer.
 
-Subscribes (raw) to the inputs ``ekf_node`` takes in ``bench_ekf._node_latency`` and,
+Subscribes (raw) to the inputs ``ekf_node`` takes in ``bench_latency._node_latency`` and,
 for every gyro sample, publishes a fixed ``nav_msgs/Odometry`` carrying that sample's
 stamp, spun by the same ``EventsExecutor`` loop as ``ekf_node`` (``node_runner``). The
 probe measures it exactly as it measures ``ekf_node``: what is left is two DDS hops,
 rclpy and both executors on this machine, the floor under any Python node's latency.
 
-    python bench/latency_relay.py        (started by bench_ekf.py)
+    python bench/latency_relay.py        (started by bench_latency.py)
 """
 
 from __future__ import annotations
