@@ -81,8 +81,10 @@ ekf_node:
     # How late a map-matched pose may arrive, s behind the filter's newest stamp, and
     # still be fused at its stamp (rewind and replay, robot_localization's
     # smooth_lagged_data + history_length); 0: filter.reorder_window_s. The pose is
-    # computed from the filter's own output, so it always comes late (docs/demo.md).
-    fusion.mapmatch.max_lag_s: 0.0
+    # computed from the filter's own output, so it always comes late (docs/demo.md):
+    # 5 s covers mapmatch_node at real time (pose lag p99 0.13 s) with a margin; a bag
+    # replayed at 6-10x real time needs up to 15 (make demo's preset sets 15).
+    fusion.mapmatch.max_lag_s: 5.0
     # Read the sensors' mounts from /tf_static (tf2_msgs/TFMessage, transient local, as
     # tf2's static broadcaster publishes): an Imu input whose message's header.frame_id
     # is below base_link_frame in the static tree (a chain of transforms is composed)

@@ -105,7 +105,8 @@ def _closed_loop(ros_context, tmp_path, extra):
 
 
 def test_late_map_poses_are_stale_without_a_lag_window(ros_context, tmp_path):
-    sent, counts, _, log = _closed_loop(ros_context, tmp_path / 'no_window', [])
+    sent, counts, _, log = _closed_loop(ros_context, tmp_path / 'no_window',
+                                        ['-p', 'fusion.mapmatch.max_lag_s:=0.0'])
     assert len(sent) > 40, log
     assert int(counts['map'].get('rejected_stale', 0)) > len(sent) / 2, counts['map']
 

@@ -60,7 +60,7 @@ def drive():
 
 def test_without_a_lag_window_late_poses_are_stale_and_restart_the_filter(drive):
     recs, poses = drive
-    core = _run(_arrival_order(recs, poses, LAG_S))
+    core = _run(_arrival_order(recs, poses, LAG_S), **{'fusion.mapmatch.max_lag_s': 0.0})
     assert core.counts['map'].get('rejected_stale', 0) > 0
     assert core.resets >= 1          # the failure seen live: late poses "confirm a restart"
 
