@@ -82,8 +82,8 @@ ekf_node:
     # still be fused at its stamp (rewind and replay, robot_localization's
     # smooth_lagged_data + history_length); 0: filter.reorder_window_s. The pose is
     # computed from the filter's own output, so it always comes late (docs/demo.md):
-    # 5 s covers mapmatch_node at real time (pose lag p99 0.13 s) with a margin; a bag
-    # replayed at 6-10x real time needs up to 15 (make demo's preset sets 15).
+    # 5 s covers mapmatch_node's lag in make demo at 6x real time (p99 0.13-0.64 s, max
+    # 2.1 s) with a margin; at 10x it reached 15 s (make demo's preset sets 15).
     fusion.mapmatch.max_lag_s: 5.0
     # Read the sensors' mounts from /tf_static (tf2_msgs/TFMessage, transient local, as
     # tf2's static broadcaster publishes): an Imu input whose message's header.frame_id
