@@ -8,6 +8,7 @@ from lvnav_fusion.estimator.ekf import NavigationEKF, residual
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_fusion.estimator.innovation import chi2_threshold, gate, nis
 from lvnav_sim.config import load_config
+from lvnav_sim.frames import wrap_angle
 
 
 def _ekf(preset='sa-on', gate_probability=0.9999, **overrides):
@@ -151,32 +152,76 @@ def test_restart_state_makes_an_independent_fresh_draw():
     assert np.count_nonzero(ekf.P[i]) == 1 and np.count_nonzero(ekf.P[:, i]) == 1
 
 
+def _assert_covariance_close(P, expected, rtol=1e-12):
+    """Each entry within ``rtol`` of the reference's ``sqrt(P_ii P_jj)`` (its scale)."""
+    sd = np.sqrt(np.diag(expected))
+    err = np.abs(P - expected) / np.outer(sd, sd)
+    worst = np.unravel_index(err.argmax(), P.shape)
+    assert np.all(err <= rtol), f'worst {err.max():.2e} at {worst}'
+
+
+def _textbook_update(x, P, H, R, y):
+    """Eq. 2.6-2.8 with numpy's inverse, the covariance in Joseph form, symmetrized."""
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    A = np.eye(len(x)) - K @ H
+    P = A @ P @ A.T + K @ R @ K.T
+    x = x + K @ y
+    x[4] = wrap_angle(x[4])
+    return x, 0.5 * (P + P.T), S, float(y @ np.linalg.solve(S, y))
+
+
 @pytest.mark.parametrize('preset', ['sa-on', 'dgps', 'compass-8deg'])
-def test_covariance_step_and_update_equal_the_textbook_products_bit_for_bit(preset):
-    """The hot path (issue 15: Phi, Q without B, S^-1 on floats, cached H) computes the
-    same products as ``FilterModel.transition`` and the textbook Joseph form, exactly."""
-    ekf = _ekf(preset)
+def test_covariance_step_and_update_equal_the_textbook_products(preset):
+    """The compiled hot path (issue 15, ``ekf_kernels``) computes the products of
+    ``FilterModel.transition`` and the textbook Joseph form to 1e-12 of each entry's
+    scale (loops, not numpy's BLAS: not bit for bit; seen: ~5e-15): predictions with and
+    without extra gyro noise, 2-D GPS and 1-D compass updates fused, a GPS jump and a
+    compass disturbance rejected (state untouched, the record's S and NIS still right),
+    compass fixes on both sides of +-pi (the residual and the heading wrapped)."""
+    ekf = _ekf(preset, **{'compass.enabled': True})
+    model = ekf.model
     rng = np.random.default_rng(11)
-    ekf.x[4], ekf.x[5] = 1.2, 1e-3
-    for _ in range(20):
+    ekf.x[4], ekf.x[5] = np.pi - 0.01, 1e-3
+    fused = {True: 0, False: 0}
+    signs = set()
+    for k in range(40):
         x, P = ekf.x.copy(), ekf.P.copy()
         omega = rng.normal(0.0, 0.05)
-        ekf.predict(omega, 0.1)
-        Phi, Q, _ = ekf.model.transition(x, omega, 0.1)
-        P = Phi @ P @ Phi.T + Q
-        assert np.array_equal(ekf.P, 0.5 * (P + P.T))
-        x, P = ekf.x.copy(), ekf.P.copy()
-        h, H = ekf.model.measure('gps', x)
-        R = ekf.model.default_R('gps')
-        z = h + rng.normal(0.0, 1.0, 2)
-        rec = ekf.update('gps', z)
-        PHT = P @ H.T
-        S = H @ PHT + R
-        K = PHT @ (np.array([[S[1, 1], -S[0, 1]], [-S[1, 0], S[0, 0]]])
-                       / (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]))
-        A = np.eye(len(x)) - K @ H
-        P = A @ P @ A.T + K @ R @ K.T
-        x = x + K @ (z - h)
-        x[4] = (x[4] + np.pi) % (2 * np.pi) - np.pi
-        assert rec.accepted and np.array_equal(rec.S, S)
-        assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, 0.5 * (P + P.T))
+        psd = 2e-6 if k % 3 == 0 else None
+        ekf.predict(omega, 0.1, rate_psd=psd)
+        Phi, Q, B = model.transition(x, omega, 0.1)
+        if psd is not None:
+            Q = Q + (psd - model.gyro_sample_variance(0.1) * 0.1) / 0.1 * (B @ B.T)
+        expected = Phi @ P @ Phi.T + Q
+        _assert_covariance_close(ekf.P, 0.5 * (expected + expected.T))
+        assert np.array_equal(ekf.P, ekf.P.T)
+        for sensor, sigma in (('gps', 1.0), ('compass', 0.02)):
+            x, P = ekf.x.copy(), ekf.P.copy()
+            h, H = model.measure(sensor, x)
+            R = model.default_R(sensor)
+            z = h + rng.normal(0.0, sigma, h.size)
+            if k % 7 == 3:                          # a jump / disturbance: gated
+                z = z + 40.0 * sigma
+            if sensor == 'compass':
+                z = wrap_angle(z)
+                signs.add(bool(z[0] > 0.0))
+            rec = ekf.update(sensor, z)
+            y = z - h
+            if sensor == 'compass':
+                y = wrap_angle(y)
+            x_new, P_new, S, value = _textbook_update(x, P, H, R, y)
+            np.testing.assert_allclose(rec.innovation, y, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(rec.S, S, rtol=1e-12)
+            assert rec.nis == pytest.approx(value, rel=1e-12)
+            assert rec.accepted == (value <= rec.threshold)
+            assert rec.reason == ('' if rec.accepted else 'gate')
+            fused[rec.accepted] += 1
+            if not rec.accepted:
+                assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)
+                continue
+            sd = np.sqrt(np.diag(P_new))
+            assert np.all(np.abs(ekf.x - x_new) <= 1e-12 * np.maximum(np.abs(x_new), sd))
+            _assert_covariance_close(ekf.P, P_new)
+            assert np.array_equal(ekf.P, ekf.P.T) and -np.pi <= ekf.x[4] < np.pi
+    assert fused[True] > 40 and fused[False] >= 10 and signs == {True, False}

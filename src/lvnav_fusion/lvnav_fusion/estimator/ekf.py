@@ -5,20 +5,26 @@ its covariance ``S``, gain ``K``; ``x_prior``/``P_prior``; the residual function
 the heading wraps) and the textbook steps:
 
 - time update (Eq. 5.3-5.16): ``x = f(x, omega_meas, dt)`` (``FilterModel.propagate``)
-  and ``P = Phi P Phi^T + Q`` with the exact ``Phi``, ``Q`` of ``FilterModel.transition``;
-- innovation test before the update, one :func:`lvnav_fusion.estimator.innovation.gate` for every
-  sensor; a rejected measurement leaves the state untouched;
-- measurement update (Eq. 5.26-5.32): ``K = P H^T S^-1``, ``x = x + K y``, and the
-  covariance in Joseph form ``P = (I - K H) P (I - K H)^T + K R K^T``, symmetrized;
-  an update that would make x or P non-finite is rolled back (reason ``'numerical'``).
+  and ``P = Phi P Phi^T + Q`` (Eq. 2.10) with the exact ``Phi``, ``Q`` of
+  ``FilterModel.transition``;
+- innovation test before the update, the test of :func:`lvnav_fusion.estimator.innovation.gate`
+  for every sensor; a rejected measurement leaves the state untouched;
+- measurement update (models Eq. 5.26-5.32): ``K = P H^T S^-1`` (Eq. 2.6), ``x = x + K y``
+  (Eq. 2.8), and the covariance in Joseph form ``P = (I - K H) P (I - K H)^T + K R K^T``,
+  symmetric; an update that would make x or P non-finite is rolled back (reason
+  ``'numerical'``).
+
+The arithmetic of each step is one compiled call (:mod:`lvnav_fusion.estimator.ekf_kernels`,
+numba; issue 15: ~25 numpy calls of 0.5-1 us each on 11 x 11 matrices were most of a
+cycle); this class keeps the state, the lazy covariance and the records.
 
 Why not ``filterpy.kalman.ExtendedKalmanFilter`` itself (the first version used it):
 its ``update`` always fuses (the gate needs ``S`` before deciding, so ``S`` was formed
 twice), inverts ``S`` with ``scipy.linalg.inv`` and deep-copies ``z`` on every call;
 with the prediction it cost about 190 us per predict+update cycle, four times the
 budget of the 20,000 cycles/s aim. The mechanics here are the same equations
-(filterpy's Joseph form included); filterpy still supplies the Van Loan discretization
-(``filter_model``, ``lvnav_sim.processes``).
+(filterpy's Joseph form included; a test holds them to filterpy's to 1e-12); filterpy
+still supplies the Van Loan discretization (``filter_model``, ``lvnav_sim.processes``).
 
 Gyro samples come faster than the other sensors: the mean is propagated at every
 sample, the covariance lazily, once per interval between updates, linearized at the
@@ -41,29 +47,30 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion import sensors
+from lvnav_fusion.estimator.ekf_kernels import FUSED, GATED, covariance_step, gated_update
 from lvnav_fusion.estimator.filter_model import FilterModel
-from lvnav_fusion.estimator.innovation import Innovation, chi2_threshold, gate
-from lvnav_fusion.estimator.state import State
+from lvnav_fusion.estimator.innovation import Innovation, chi2_threshold
 from lvnav_sim.frames import wrap_angle
 
 __all__ = ['NavigationEKF', 'residual']
 
 _F8 = np.dtype(np.float64)
-_THETA = int(State.THETA)
+_LINEAR = np.zeros(0)                            # gated_update's h of a linear kind (H x)
+_REASONS = {FUSED: '', GATED: 'gate'}            # anything else: 'numerical'
 
 
 def _floats(a: Any, ndim: int) -> np.ndarray:
-    """``a`` as a float array of at least ``ndim`` (1 or 2) dimensions; an array that is
-    one already is returned as it is (no copy, as ``np.asarray``)."""
-    if type(a) is np.ndarray and a.ndim == ndim and a.dtype == _F8:
+    """``a`` as a C-contiguous float array of at least ``ndim`` (1 or 2) dimensions (the
+    kernels' one layout); an array that is one already is returned as it is (no copy)."""
+    if type(a) is np.ndarray and a.ndim == ndim and a.dtype == _F8 and a.flags.c_contiguous:
         return a
-    a = np.asarray(a, dtype=float)
+    a = np.ascontiguousarray(a, dtype=float)
     return np.atleast_1d(a) if ndim == 1 else np.atleast_2d(a)
 
 
 def residual(sensor: str, z: np.ndarray, h: np.ndarray) -> np.ndarray:
     """``z - h(x)``; residuals of angular kinds (headings) wrapped into [-pi, pi) (the
-    one place)."""
+    rule; ``ekf_kernels.gated_update`` applies it inside the update)."""
     y = np.asarray(z, dtype=float) - np.asarray(h, dtype=float)
     if sensors.kind(sensor).angular:
         y = wrap_angle(y)
@@ -79,9 +86,9 @@ class NavigationEKF:
         chi2_threshold(gate_probability, 1)      # validates the probability
         self.gate_probability = float(gate_probability)
         self._I = np.eye(model.n)
-        self._H: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}   # H, H^T, angular
+        self._H: dict[str, tuple[np.ndarray, bool]] = {}   # linear kinds: H, angular
         self._R: dict[str, np.ndarray] = {}
-        self._S_inv = np.empty((2, 2))           # scratch of the 2 x 2 gain (never kept)
+        self._consider: dict[tuple[int, ...], np.ndarray] = {(): np.zeros(0, np.int64)}
         self.reset(x0, P0)
 
     # -- state --------------------------------------------------------------------------
@@ -172,28 +179,21 @@ class NavigationEKF:
         self.x = self.model.propagate(self.x, omega_meas, dt)
 
     def _propagate_covariance(self) -> None:
+        """``P = Phi P Phi^T + Q`` over the pending interval (Eq. 2.10), at the state where
+        it began with its mean rate; ``Q``'s gyro term is ``sigma^2(dt) B B^T`` (Eq. 5.22),
+        plus the pending extra gyro noise."""
         dt = self._pending_dt
         if self._pending_x is None or dt <= 0.0:
             return
-        omega = self._pending_turn / dt
-        if self._pending_noise:            # Q's gyro term is sigma^2(dt) B B^T (Eq. 5.22)
-            Phi, Q, B = self.model.transition(self._pending_x, omega, dt)
-            Q = Q + (self._pending_noise / (dt * dt)) * (B @ B.T)
-        else:
-            Phi, Q = self._transition(omega, dt)
-        self.P_prior = P = Phi @ self._P @ Phi.T + Q
-        self._P = 0.5 * (P + P.T)
+        model = self.model
+        phi_b, q_b, b_b = model._rotation_basis(dt)
+        w = model.transition_weights(*model.transition_point(
+            self._pending_x, self._pending_turn / dt, dt))
+        self._P = self.P_prior = covariance_step(self._P, w, phi_b, q_b, b_b,
+                                                 self._pending_noise / (dt * dt))
         self.x_prior = self.x.copy()
         self._pending_x = None
         self._pending_dt = self._pending_turn = self._pending_noise = 0.0
-
-    def _transition(self, omega: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """``FilterModel.transition``'s ``Phi``, ``Q`` (the same products, bit for bit) at
-        the pending interval's start, without its ``B``."""
-        model, n = self.model, self._I.shape[0]
-        phi_b, q_b, _ = model._rotation_basis(dt)
-        w = model.transition_weights(*model.transition_point(self._pending_x, omega, dt))
-        return np.dot(w[:12], phi_b).reshape(n, n), np.dot(w, q_b).reshape(n, n)
 
     # -- measurement update -------------------------------------------------------------------
     def update(self, sensor: str, z: np.ndarray | float, R: np.ndarray | None = None,
@@ -211,7 +211,7 @@ class NavigationEKF:
         if R is None:
             R = self._R.get(sensor)
             if R is None:
-                R = self._R[sensor] = self.model.default_R(sensor)
+                R = self._R[sensor] = _floats(self.model.default_R(sensor), 2)
         else:
             R = _floats(R, 2)
         if self._pending_x is not None:
@@ -219,52 +219,24 @@ class NavigationEKF:
         fixed = self._H.get(sensor)        # linear kinds: H does not depend on x
         if fixed is None:
             h, H = self.model.measure(sensor, self.x, **measure_kwargs)
-            y = residual(sensor, z, h)
-            HT = H.T
-            if sensors.kind(sensor).fixed_jacobian:
-                self._H[sensor] = (H, HT, sensors.kind(sensor).angular)
+            h, H = _floats(h, 1), _floats(H, 2)
+            spec = sensors.kind(sensor)
+            angular = spec.angular
+            if spec.fixed_jacobian:
+                self._H[sensor] = (H, angular)
         else:
-            H, HT, angular = fixed
-            y = z - H @ self.x             # residual() without its lookups
-            if angular:
-                y = wrap_angle(y)
-        PHT = self._P @ HT
-        S = H @ PHT + R
-        value, threshold, ok = gate(y, S, self.gate_probability)
-        reason = '' if ok else 'gate'
+            (H, angular), h = fixed, _LINEAR
+        key = consider if type(consider) is tuple else tuple(consider)
+        idx = self._consider.get(key)
+        if idx is None:
+            idx = self._consider[key] = np.array(key, dtype=np.int64)
+        threshold = chi2_threshold(self.gate_probability, z.shape[0])
+        code, value, y, S, K, x, P = gated_update(self.x, self._P, H, R, z, h, angular,
+                                                  threshold, idx)
+        ok = code == FUSED
         if ok:
-            reason = self._fuse(y, H, R, PHT, S, consider)
-            ok = reason == ''
-        rec = Innovation(sensor, float(stamp), z, R, y, S, value, threshold, ok, reason)
+            self.x, self._P, self.y, self.S, self.K = x, P, y, S, K
+        rec = Innovation(sensor, float(stamp), z, R, y, S, value, threshold, ok,
+                         _REASONS.get(code, 'numerical'))
         self.last[sensor] = rec
         return rec
-
-    def _fuse(self, y: np.ndarray, H: np.ndarray, R: np.ndarray, PHT: np.ndarray,
-              S: np.ndarray, consider: tuple[int, ...] = ()) -> str:
-        m = S.shape[0]
-        if m == 1:
-            K = PHT / S[0, 0]                                   # Kalman gain
-        elif m == 2:                                            # S^-1 on Python floats
-            (a, b), (c, d) = S.tolist()
-            det = a * d - b * c
-            if not det > 0.0:
-                return 'numerical'
-            Si = self._S_inv
-            Si[0, 0], Si[0, 1], Si[1, 0], Si[1, 1] = d / det, -b / det, -c / det, a / det
-            K = PHT @ Si
-        else:
-            try:
-                K = np.linalg.solve(S, PHT.T).T
-            except np.linalg.LinAlgError:
-                return 'numerical'
-        if consider:                                            # K is a new array here
-            K[list(consider), :] = 0.0
-        x = self.x + K @ y
-        A = self._I - K @ H
-        P = A @ self._P @ A.T + K @ R @ K.T                     # Joseph form
-        P = 0.5 * (P + P.T)
-        if not math.isfinite(x.sum() + P.sum()):                # any NaN/inf in x or P
-            return 'numerical'
-        x[_THETA] = wrap_angle(x.item(_THETA))
-        self.x, self._P, self.y, self.S, self.K = x, P, y, S, K
-        return ''

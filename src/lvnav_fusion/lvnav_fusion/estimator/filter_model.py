@@ -87,12 +87,12 @@ from lvnav_fusion.estimator.discretize import (
     discretize_block,
     kinematic_discrete,
 )
+from lvnav_fusion.estimator.ekf_kernels import propagate_mean
 from lvnav_fusion.estimator.state import KINEMATIC_STATES, POSITION, State
 from lvnav_fusion.sensors import gps, odometer
 from lvnav_fusion.sensors.gyro import gyro_rate_from_volts, nominal_gyro_scale_factor
 from lvnav_fusion.sensors.map_matching import cross_track_covariance
 from lvnav_fusion.sensors.odometer import phase_after_count
-from lvnav_sim.frames import wrap_angle
 from lvnav_sim.processes import (
     ErrorProcess,
     FirstOrderGaussMarkov,
@@ -188,6 +188,9 @@ class FilterModel:
         for sl, proc in self.blocks:
             compile_ops(proc, sl.start)
         object.__setattr__(self, '_mean_ops', tuple(ops))
+        table = np.array([op for op in ops if op[0] != 3], dtype=float).reshape(-1, 3)
+        object.__setattr__(self, '_mean_table', table)          # propagate_mean's ops
+        object.__setattr__(self, '_generic_ops', tuple((i, p) for k, i, p in ops if k == 3))
 
     # -- construction ------------------------------------------------------------------
     @classmethod
@@ -250,33 +253,17 @@ class FilterModel:
 
         Speed and acceleration follow the Gauss-Markov mean exactly; the position follows
         the arc of constant turn rate ``omega_meas - gyro_bias`` with the exact mean
-        distance; error blocks their mean ``Phi x``.
+        distance; error blocks their mean ``Phi x``. Compiled
+        (:func:`lvnav_fusion.estimator.ekf_kernels.propagate_mean`, bit for bit the
+        Python-float arithmetic it replaced); blocks of other process kinds here.
         """
-        xs = np.asarray(x, dtype=float)
-        out = xs.tolist()                            # scalar work on floats, not array items
-        V, a, th = out[_V], out[_A], out[_THETA]
-        tau = self.tau_a
-        em1 = math.expm1(-dt / tau)                  # e - 1, accurate for small dt
-        out[_A] = a * (1.0 + em1)
-        out[_V] = V - a * tau * em1
-        dist = V * dt + a * tau * (dt + tau * em1)
-        half = 0.5 * (omega_meas - out[_BIAS]) * dt
-        chord = dist * (math.sin(half) / half if abs(half) > 1e-9 else 1.0 - half * half / 6.0)
-        out[_PX] += chord * math.sin(th + half)
-        out[_PY] += chord * math.cos(th + half)
-        out[_THETA] = wrap_angle(th + 2.0 * half)
-        for op, i, par in self._mean_ops:             # error blocks: their mean Phi x
-            if op == 1:                                  # first-order Gauss-Markov
-                out[i] *= math.exp(-dt / par)
-            elif op == 2:                                # second-order Gauss-Markov
-                lam, xi = out[i], out[i + 1]
-                e = math.exp(-par * dt)
-                out[i] = e * ((1.0 + par * dt) * lam + dt * xi)
-                out[i + 1] = e * (-par * par * dt * lam + (1.0 - par * dt) * xi)
-            elif op == 3:                                # anything else
-                out[i:i + par.n_states] = (np.asarray(par.discretize(dt)[0])
-                                           @ xs[i:i + par.n_states]).tolist()
-        return np.array(out)
+        xs = np.ascontiguousarray(x, dtype=float)
+        out = propagate_mean(xs, float(omega_meas), float(dt), float(self.tau_a),
+                             self._mean_table)
+        for i, proc in self._generic_ops:                # error blocks of other kinds
+            out[i:i + proc.n_states] = (np.asarray(proc.discretize(dt)[0])
+                                        @ xs[i:i + proc.n_states])
+        return out
 
     def _kin(self, dt: float) -> KinematicDiscrete:
         return kinematic_discrete(dt, self.tau_a, float(self.accel.G[0, 0]),

@@ -1,0 +1,305 @@
+"""Compiled kernels of the navigation EKF's hot path (numba; issue 15).
+
+Plain functions of arrays and floats, no state: :class:`~lvnav_fusion.estimator.ekf.NavigationEKF`
+and :meth:`FilterModel.propagate <lvnav_fusion.estimator.filter_model.FilterModel.propagate>`
+call them. What a cycle cost in numpy was ~25 calls of 0.5-1 us on 11 x 11 matrices;
+here each step is one call.
+
+- :func:`propagate_mean`: the nonlinear mean over ``dt`` with the gyro rate held
+  (Eq. 5.3-5.16): the Gauss-Markov mean of speed and acceleration, the arc of constant
+  turn rate, the error blocks' mean ``Phi x``. The same scalar operations in the same
+  order as Python floats (no fused multiply-adds), so it equals them bit for bit.
+- :func:`covariance_step`: ``P = Phi P Phi^T + Q`` (Eq. 2.10) with ``Phi`` and ``Q`` of
+  the model of Eq. 5.3-5.16 assembled from :meth:`FilterModel.transition_at`'s rotation
+  bases and weights, and an extra gyro-noise term ``c B B^T`` (``B Psi B^T`` of Eq. 2.28,
+  the gyro noise of Eq. 5.22) when asked for.
+- :func:`gated_update`: residual (headings wrapped), ``S = H P H^T + R``, the NIS gate of
+  :func:`lvnav_fusion.estimator.innovation.gate` (Section 3.3.2; 1- and 2-D in closed
+  form as :func:`~lvnav_fusion.estimator.innovation.nis`, larger by Cholesky), the gain
+  ``K = P H^T S^-1`` (Eq. 2.6), ``x + K y`` (Eq. 2.8) and the covariance in Joseph form
+  ``(I - K H) P (I - K H)^T + K R K^T`` (Eq. 2.7 written as Eq. 2.29 is), symmetric, the
+  non-finite rollback, the heading wrap.
+
+The products are loops, not BLAS: they agree with numpy's to rounding (a test holds them
+to 1e-12 relative), not bit for bit. Compiled on first use and cached on disk
+(``cache=True``: ``__pycache__`` beside this file, or numba's user-wide cache directory
+when that is not writable; without any writable place they compile in every process).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from lvnav_fusion.estimator.state import State
+
+__all__ = ['FUSED', 'GATED', 'NUMERICAL', 'covariance_step', 'gated_update',
+           'propagate_mean']
+
+# Literals, not State lookups: a compiled kernel freezes its globals, and its disk cache
+# is invalidated by this file only (checked against State at import).
+_PX, _PY, _V, _A, _THETA, _BIAS = 0, 1, 2, 3, 4, 5
+assert tuple(map(int, State)) == (_PX, _PY, _V, _A, _THETA, _BIAS)
+
+#: :func:`gated_update`'s outcome codes.
+FUSED, GATED, NUMERICAL = 0, 1, 2
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _compiled(fn):
+    """``numba.njit(cache=True)``; without a writable cache location (numba finds none at
+    decoration) compiled in each process instead."""
+    try:
+        return numba.njit(cache=True)(fn)
+    except RuntimeError:
+        return numba.njit(fn)
+
+
+@_compiled
+def _wrap(angle: float) -> float:
+    """``lvnav_sim.frames.wrap_angle`` of a float: ``(a + pi) mod 2 pi - pi`` (Python's
+    modulo, the result's sign the divisor's)."""
+    return (angle + math.pi) % _TWO_PI - math.pi
+
+
+@_compiled
+def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
+                   ops: np.ndarray) -> np.ndarray:
+    """The state after ``dt`` s with the gyro rate ``omega_meas`` held (Eq. 5.3-5.16).
+
+    ``x`` (n,) contiguous; ``tau_a`` the acceleration's time constant (Eq. 5.5-5.6);
+    ``ops`` (k, 3) rows ``(kind, index, parameter)`` of the error blocks' means: kind 1 a
+    first-order Gauss-Markov state at ``index`` (parameter tau, s), kind 2 a second-order
+    one at ``index, index + 1`` (parameter beta, 1/s; Eq. 5.13-5.14); states without a
+    row keep their mean (random walks and constants).
+    """
+    out = x.copy()
+    V, a, th = x[_V], x[_A], x[_THETA]
+    em1 = math.expm1(-dt / tau_a)                # e - 1, accurate for small dt
+    out[_A] = a * (1.0 + em1)
+    out[_V] = V - a * tau_a * em1
+    dist = V * dt + a * tau_a * (dt + tau_a * em1)
+    half = 0.5 * (omega_meas - x[_BIAS]) * dt
+    if abs(half) > 1e-9:
+        chord = dist * (math.sin(half) / half)
+    else:
+        chord = dist * (1.0 - half * half / 6.0)
+    out[_PX] = x[_PX] + chord * math.sin(th + half)
+    out[_PY] = x[_PY] + chord * math.cos(th + half)
+    out[_THETA] = _wrap(th + 2.0 * half)
+    for r in range(ops.shape[0]):
+        i, par = int(ops[r, 1]), ops[r, 2]
+        if ops[r, 0] == 1.0:                     # first-order Gauss-Markov
+            out[i] = out[i] * math.exp(-dt / par)
+        elif ops[r, 0] == 2.0:                   # second-order Gauss-Markov
+            lam, xi = out[i], out[i + 1]
+            e = math.exp(-par * dt)
+            out[i] = e * ((1.0 + par * dt) * lam + dt * xi)
+            out[i + 1] = e * (-par * par * dt * lam + (1.0 - par * dt) * xi)
+    return out
+
+
+@_compiled
+def covariance_step(P: np.ndarray, w: np.ndarray, phi_b: np.ndarray, q_b: np.ndarray,
+                    b_b: np.ndarray, noise: float) -> np.ndarray:
+    """``Phi P Phi^T + Q`` over one interval (Eq. 2.10), symmetric (one triangle
+    computed, ``Q``'s symmetric part).
+
+    ``Phi = w[:12] . phi_b``, ``Q = w . q_b`` (+ ``noise B B^T`` with ``B = w[0, 1, 2,
+    6, 7, 8] . b_b`` when ``noise`` is not 0: a gyro noise beyond the model's, the ``B Psi
+    B^T`` of Eq. 2.28),
+    the bases and weights of :meth:`FilterModel.transition_at` (``_rotation_basis``,
+    ``transition_weights``); ``P`` (n, n).
+    """
+    n = P.shape[0]
+    nn = n * n
+    phi = np.zeros(nn)
+    q = np.zeros(nn)
+    for k in range(12):
+        wk = w[k]
+        for j in range(nn):
+            phi[j] += wk * phi_b[k, j]
+    for k in range(18):
+        wk = w[k]
+        for j in range(nn):
+            q[j] += wk * q_b[k, j]
+    Phi = phi.reshape((n, n))
+    Q = q.reshape((n, n))
+    if noise != 0.0:
+        B = np.zeros(n)
+        for k in range(6):                       # B's weights: w[0, 1, 2, 6, 7, 8]
+            wk = w[k if k < 3 else k + 3]
+            for j in range(n):
+                B[j] += wk * b_b[k, j]
+        for i in range(n):
+            for j in range(n):
+                Q[i, j] += noise * (B[i] * B[j])
+    T = np.zeros((n, n))                         # Phi P, skipping Phi's zeros
+    for i in range(n):
+        for k in range(n):
+            f = Phi[i, k]
+            if f != 0.0:
+                for j in range(n):
+                    T[i, j] += f * P[k, j]
+    out = np.empty((n, n))                       # (Phi P) Phi^T + Q, one triangle
+    for i in range(n):
+        for j in range(i, n):
+            s = 0.0
+            for k in range(n):
+                f = Phi[j, k]
+                if f != 0.0:
+                    s += T[i, k] * f
+            out[i, j] = out[j, i] = s + 0.5 * (Q[i, j] + Q[j, i])
+    return out
+
+
+@_compiled
+def _nis_and_inverse(y: np.ndarray, S: np.ndarray) -> tuple[float, np.ndarray]:
+    """``(y^T S^-1 y, S^-1)``; ``(inf, -)`` when ``S`` is not positive definite. 1- and
+    2-D in closed form (the formulas of ``innovation.nis``), larger by Cholesky."""
+    m = y.shape[0]
+    Si = np.zeros((m, m))
+    if m == 1:
+        s = S[0, 0]
+        if not s > 0.0:
+            return np.inf, Si
+        Si[0, 0] = 1.0 / s
+        return y[0] * y[0] / s, Si
+    if m == 2:
+        a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+        det = a * d - b * c
+        if not (a > 0.0 and det > 0.0):
+            return np.inf, Si
+        Si[0, 0], Si[0, 1], Si[1, 0], Si[1, 1] = d / det, -b / det, -c / det, a / det
+        y0, y1 = y[0], y[1]
+        return (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det, Si
+    L = np.zeros((m, m))                         # S = L L^T
+    for j in range(m):
+        s = S[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return np.inf, Si
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, m):
+            s = S[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    Li = np.zeros((m, m))                        # L^-1 (lower), then S^-1 = L^-T L^-1
+    for c in range(m):
+        for i in range(c, m):
+            s = 1.0 if i == c else 0.0
+            for k in range(c, i):
+                s -= L[i, k] * Li[k, c]
+            Li[i, c] = s / L[i, i]
+    value = 0.0
+    for i in range(m):
+        s = 0.0
+        for k in range(i + 1):
+            s += Li[i, k] * y[k]
+        value += s * s
+    for i in range(m):
+        for j in range(m):
+            s = 0.0
+            for k in range(max(i, j), m):
+                s += Li[k, i] * Li[k, j]
+            Si[i, j] = s
+    return value, Si
+
+
+@_compiled
+def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
+                 z: np.ndarray, h: np.ndarray, angular: bool, threshold: float,
+                 consider: np.ndarray) -> tuple[int, float, np.ndarray, np.ndarray,
+                                                np.ndarray, np.ndarray, np.ndarray]:
+    """One gated measurement update: ``(code, nis, y, S, K, x, P)``.
+
+    ``y = z - h`` (``h`` = ``h(x)``; an empty ``h`` means a linear kind, ``h = H x``),
+    wrapped into [-pi, pi) when ``angular``; ``S = H P H^T + R``; the gate (Section
+    3.3.2): fused only if ``nis <= threshold`` and finite (``code`` :data:`GATED`
+    otherwise, and ``K`` is zeros, ``x``, ``P`` the inputs). Fused: ``K = P H^T S^-1``
+    (Eq. 2.6) with the rows in ``consider`` (int indices) zero (Schmidt-Kalman consider
+    states), ``x + K y`` (Eq. 2.8, its heading wrapped), the Joseph form ``(I - K H) P
+    (I - K H)^T + K R K^T`` (Eq. 2.29's form of Eq. 2.7), one triangle computed;
+    :data:`NUMERICAL` (``x``, ``P`` the inputs) if the new ``x`` or ``P`` is not finite.
+    """
+    n, m = x.shape[0], z.shape[0]
+    y = np.empty(m)
+    for r in range(m):
+        if h.shape[0] == 0:
+            s = 0.0
+            for k in range(n):
+                if H[r, k] != 0.0:
+                    s += H[r, k] * x[k]
+            y[r] = z[r] - s
+        else:
+            y[r] = z[r] - h[r]
+        if angular:
+            y[r] = _wrap(y[r])
+    PHT = np.zeros((n, m))                       # P H^T, skipping H's zeros
+    for r in range(m):
+        for k in range(n):
+            f = H[r, k]
+            if f != 0.0:
+                for i in range(n):
+                    PHT[i, r] += P[i, k] * f
+    S = R.copy()                                 # H P H^T + R
+    for r in range(m):
+        for c in range(m):
+            s = 0.0
+            for k in range(n):
+                if H[r, k] != 0.0:
+                    s += H[r, k] * PHT[k, c]
+            S[r, c] += s
+    value, Si = _nis_and_inverse(y, S)
+    if not (value <= threshold and math.isfinite(value)):
+        return GATED, value, y, S, np.zeros((n, m)), x, P
+    K = np.zeros((n, m))                         # Kalman gain P H^T S^-1
+    for i in range(n):
+        for c in range(m):
+            s = 0.0
+            for r in range(m):
+                s += PHT[i, r] * Si[r, c]
+            K[i, c] = s
+    for i in consider:
+        K[i, :] = 0.0
+    xn = x.copy()
+    for i in range(n):
+        for r in range(m):
+            xn[i] += K[i, r] * y[r]
+    A = np.zeros((n, n))                         # I - K H
+    for i in range(n):
+        A[i, i] = 1.0
+        for r in range(m):
+            f = K[i, r]
+            for k in range(n):
+                A[i, k] -= f * H[r, k]
+    KR = np.zeros((n, m))                        # K R, R's symmetric part
+    for i in range(n):
+        for c in range(m):
+            for r in range(m):
+                KR[i, c] += K[i, r] * (0.5 * (R[r, c] + R[c, r]))
+    AP = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            f = A[i, k]
+            if f != 0.0:
+                for j in range(n):
+                    AP[i, j] += f * P[k, j]
+    Pn = np.empty((n, n))                        # Joseph form, one triangle
+    for i in range(n):
+        for j in range(i, n):
+            s = 0.0
+            for k in range(n):
+                s += AP[i, k] * A[j, k]
+            for r in range(m):
+                s += KR[i, r] * K[j, r]
+            Pn[i, j] = Pn[j, i] = s
+    if not (np.all(np.isfinite(xn)) and np.all(np.isfinite(Pn))):
+        return NUMERICAL, value, y, S, K, x, P
+    xn[_THETA] = _wrap(xn[_THETA])
+    return FUSED, value, y, S, K, xn, Pn
