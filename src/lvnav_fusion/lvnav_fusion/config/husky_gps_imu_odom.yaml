@@ -14,8 +14,11 @@ odometer: {enabled: true, nominal_scale_factor_m_per_pulse: 0.2}
 # A.1/A.2: tau 321 s and 3 h), with the receiver's covariance (0.8-1.7 m) as R. Measured on
 # this bag (docs/validation.md, "The NIS, investigated"): white ~0.11 m plus a second-order
 # Gauss-Markov error, beta 0.185 1/s, psd 0.072 m^2/s^3 (gps.mode sa_off); it whitens the
-# innovations but leaves the NIS outside its bounds and gates more fixes, so it is not
-# the default here. The twist speed's white noise is ~0.015 m/s (the message says 0.032).
+# innovations and is consistent outside one receiver event 28-64 s after the first fix
+# (NIS 1.01 there with the innovation test off), but no stationary model represents that
+# event, and with the innovation test on it gates more fixes (NIS 1.75 against 1.53;
+# validation.md "Why the GPS NIS is outside its bounds"), so it is not the default here.
+# The twist speed's white noise is ~0.015 m/s (the message says 0.032).
 gps: {enabled: true, mode: dgps}
 compass: {enabled: false, rate_hz: 30.0}
 gps_heading: {enabled: false}
