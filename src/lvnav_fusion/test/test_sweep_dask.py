@@ -407,6 +407,31 @@ def test_land_vehicle_points_with_unit_strings_match_lvnav_budget(client, tmp_pa
     assert heading[1] > heading[0]  # a noisier gyro: a worse heading after 50 s of outage
 
 
+def _reuse_counts() -> dict[str, int]:
+    from lvnav_fusion.sweep.reuse import process_reuse
+
+    return dict(process_reuse().counts)
+
+
+def test_points_reusing_each_other_on_the_workers_match_lvnav_budget(client, tmp_path):
+    """The workers' reuse (a shorter outage that ends the run is the longer one's prefix;
+    a truth-only gyro change keeps the filter pass): every point as ``lvnav budget``."""
+    spec = load_sweep(_write(tmp_path / 'reuse.yaml', {
+        'preset': 'sa-on',
+        'axes': {'gyro.noise_rms_rad_s': ['0.01 deg/s', '0.1 deg/s'],
+                 'outage': {'zip': {'gps.outages': [[[200.0, 250.0]], [[200.0, 300.0]]],
+                                    'run.duration_s': [250.0, 300.0]}}},
+        'at': [199.5, 'end'],
+    }))
+    before = client.run(_reuse_counts)
+    report = run_sweep(spec, tmp_path / 'reuse.json', client=client, chunk_size=2,
+                       progress=False).report
+    after = client.run(_reuse_counts)
+    gained = {k: sum(after[w][k] - before[w][k] for w in after) for k in after[next(iter(after))]}
+    assert gained['runs'] == 2 and gained['prefix_hits'] == 2, gained   # one per task
+    _check_every_point_against_lvnav_budget(tmp_path, spec, report)
+
+
 def test_parquet_without_pyarrow_is_refused_before_the_sweep(tmp_path, capsys):
     try:
         import pyarrow  # noqa: F401

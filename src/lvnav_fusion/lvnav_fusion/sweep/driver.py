@@ -101,7 +101,8 @@ def _compute(spec: SweepSpec, todo: Sequence[Point], done: dict[str, dict[str, A
 
     n_workers = max(1, len(client.scheduler_info(n_workers=-1)['workers']))
     run_info.update(scheduler=client.scheduler.address, workers=n_workers)
-    size = chunk_size or _auto_chunk(len(todo), n_workers)
+    block = len(spec.axes[-1].values) if spec.axes else 1
+    size = chunk_size or _auto_chunk(len(todo), n_workers, block)
     farm = _Farm(spec, todo, client, size, n_workers, point_fn)
     before = len(done)
     bar = tqdm(total=n_points, initial=before, unit='point', desc='sweep',

@@ -20,6 +20,7 @@ from lvnav_fusion.montecarlo.run import (
     true_states,
 )
 from lvnav_fusion.sweep.grid import PointTask
+from lvnav_fusion.sweep.reuse import PointReuse, process_reuse
 from lvnav_fusion.sweep.spec import SweepError, _plain
 
 __all__ = ['MC_STATES', 'aggregate_monte_carlo', 'budget_point', 'evaluate_chunk',
@@ -37,15 +38,18 @@ def _top_groups(snap: Mapping[str, Any], n: int) -> dict[str, list[list[Any]]]:
 
 
 def budget_point(preset: str, overrides: Mapping[str, Any],
-                 at: Sequence[float | None] | None) -> list[dict[str, Any]]:
+                 at: Sequence[float | None] | None,
+                 reuse: PointReuse | None = None) -> list[dict[str, Any]]:
     """The ``lvnav budget`` JSON snapshot of one configuration at each requested time.
 
     One :func:`lvnav_fusion.analysis.budget.compute` (the batched sensitivity analysis of all
     sources) serves every time in ``at``; ``None`` (or an entry ``None``) = the last step.
+    ``reuse``: what earlier points computed that this one shares (:mod:`.reuse`: the
+    same numbers); None computes everything.
     """
     from lvnav_fusion.analysis.budget import compute, snapshot
 
-    budget = compute(preset, dict(overrides))
+    budget = compute(preset, dict(overrides), analyse=reuse.analyse if reuse else None)
     return [snapshot(budget, at=t) for t in (at if at else (None,))]
 
 
@@ -131,7 +135,11 @@ def evaluate_point(task: PointTask,
     try:
         if task.budget:
             t0 = time.perf_counter()
-            snaps = (point_fn or budget_point)(task.preset, task.point.overrides, task.at)
+            if point_fn is None:
+                snaps = budget_point(task.preset, task.point.overrides, task.at,
+                                     process_reuse())
+            else:
+                snaps = point_fn(task.preset, task.point.overrides, task.at)
             row['budget_s'] = time.perf_counter() - t0
             row['budget'] = snaps
             row['top_groups'] = [_top_groups(s, task.top_groups) for s in snaps]
@@ -153,8 +161,26 @@ def evaluate_point(task: PointTask,
 def evaluate_chunk(tasks: Sequence[PointTask],
                    point_fn: Callable[..., list[dict[str, Any]]] | None = None
                    ) -> list[dict[str, Any]]:
-    """Evaluate several points in one Dask task (amortizes the per-task overhead)."""
-    return [evaluate_point(task, point_fn) for task in tasks]
+    """Evaluate several points in one Dask task (amortizes the per-task overhead).
+
+    The longest runs first, so that a shorter point that is a prefix of a longer one
+    reuses it (:mod:`.reuse`); the rows come back in the order of ``tasks``.
+    """
+    order = sorted(range(len(tasks)), key=lambda i: -_run_length(tasks[i]))
+    rows: list[dict[str, Any] | None] = [None] * len(tasks)
+    for i in order:
+        rows[i] = evaluate_point(tasks[i], point_fn)
+    return rows  # type: ignore[return-value]
+
+
+def _run_length(task: PointTask) -> float:
+    """The point's ``run.duration_s`` override in s (0 without one, or when it is not a
+    plain number): an order of evaluation only, never a result (points without the
+    override all have the preset's duration)."""
+    try:
+        return float(task.point.overrides.get('run.duration_s', 0.0))
+    except (TypeError, ValueError):
+        return 0.0
 
 
 def _host() -> str:

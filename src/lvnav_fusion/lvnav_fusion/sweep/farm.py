@@ -103,9 +103,15 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
     return client, cluster
 
 
-def _auto_chunk(n_points: int, n_workers: int) -> int:
-    """Points per Dask task: about 8 tasks per worker, at most 50 points a task."""
-    return max(1, min(50, math.ceil(n_points / max(1, 8 * n_workers))))
+def _auto_chunk(n_points: int, n_workers: int, block: int = 1) -> int:
+    """Points per Dask task: about 8 tasks per worker, at most 50 points a task; a multiple
+    of ``block`` (the last axis's length: its points are neighbours in the grid, and a
+    task's points reuse each other's work, :mod:`.reuse`) while that leaves at least two
+    tasks per worker."""
+    size = max(1, min(50, math.ceil(n_points / max(1, 8 * n_workers))))
+    if block > 1 and n_points >= 2 * max(1, n_workers) * block:
+        size = math.ceil(size / block) * block
+    return size
 
 
 class _Farm:

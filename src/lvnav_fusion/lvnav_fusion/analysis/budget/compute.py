@@ -156,7 +156,12 @@ def _ordered(result: BudgetResult) -> BudgetResult:
     return result
 
 
-def compute(preset: str, overrides: Mapping[str, Any] | None = None) -> Budget:
-    """Build the system of a preset and run the batched sensitivity analysis."""
+def compute(preset: str, overrides: Mapping[str, Any] | None = None, *,
+            analyse: Any = None) -> Budget:
+    """Build the system of a preset and run the batched sensitivity analysis.
+
+    ``analyse`` (problem -> :class:`BudgetResult`, default :func:`run`): the sweep's
+    reuse between points (``lvnav_fusion.sweep.reuse``) passes its own."""
     system = build_system(preset, overrides)
-    return Budget(preset=preset, system=system, result=_ordered(run(system.problem)))
+    result = (analyse or run)(system.problem)
+    return Budget(preset=preset, system=system, result=_ordered(result))

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from lvnav_fusion.analysis.sensitivity.filter_pass import _filter_own, _filter_pass
@@ -171,7 +173,7 @@ def _mean_error(problem: SensitivityProblem, steps: _Steps, KK: np.ndarray, n: i
     return det, moved
 
 
-def run(problem: SensitivityProblem) -> BudgetResult:
+def run(problem: SensitivityProblem, filter_pass: Any = None) -> BudgetResult:
     """Run the batched sensitivity analysis: every source at once, plus their total.
 
     The structure it exploits (all exact; ``docs/budget.md`` measures each part):
@@ -187,13 +189,15 @@ def run(problem: SensitivityProblem) -> BudgetResult:
       built with batched products, a chunk of steps at a time (:func:`_propagate`).
 
     The total (every source on) is propagated separately in full, so the sum of the
-    contributions and the total are two independent computations.
+    contributions and the total are two independent computations. ``filter_pass``:
+    a stand-in for :func:`_filter_pass` with its arguments (the sweep's memo of it,
+    ``lvnav_fusion.sweep.reuse``).
     """
     _check(problem)
     problem = _pruned(problem)
     n, m, p, s = _check(problem)
     steps = _Steps(problem, p)
-    KK, Pf = _filter_pass(problem, steps, m, p)
+    KK, Pf = (filter_pass or _filter_pass)(problem, steps, m, p)
     contrib, total = _propagate(problem, steps, KK, n, m, s)
     det, moved = _mean_error(problem, steps, KK, n, m, s)
     return BudgetResult(

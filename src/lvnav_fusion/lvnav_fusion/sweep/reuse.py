@@ -1,0 +1,160 @@
+"""Exact reuse between the points of a sweep, in one worker process.
+
+Points of one sweep share much of their work; what two points share is found from the
+content of their sensitivity problems (Chapter 2), never from what a key is assumed to
+change, so a reused piece is the same computation on the same numbers:
+
+- **the filter pass** (:func:`lvnav_fusion.analysis.sensitivity.propagation._filter_pass`,
+  Eq. 2.6-2.10): the filter's gains and covariance depend only on the filter's model
+  (``Phi_f``, ``Q_f``, ``H_f``, ``R_f``, the schedule, ``P_f(0)``), not on the truth;
+  points that change only the truth (a gyro's true noise, a GPS bias's true spectrum)
+  share it. Keyed by the bytes of those matrices at every step;
+- **a prefix of a run**: the recursion is sequential in time, so a point whose problem is
+  the first K steps of a problem already computed (the same sources, initial
+  covariances, outputs and the same matrices at each of those steps: an outage axis that
+  ends the run, ``run.duration_s`` with it) has the first K steps of that budget. Taken
+  only when the longer run's superposition holds (then the shorter's does too: its mean
+  is the longer's, cut).
+
+A point whose pieces were not seen is computed as ``lvnav budget`` computes it. Memory is
+bounded (the last few filter passes and budgets).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from collections.abc import Iterable
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from lvnav_fusion.analysis.sensitivity import BudgetResult, SensitivityProblem, Step, run
+
+__all__ = ['PointReuse', 'process_reuse']
+
+#: Every Step field (a prefix must match in all of them).
+_ALL_FIELDS = tuple(f.name for f in fields(Step))
+#: The truth's fields (Eq. 2.1-2.3, 2.14, 2.50): the filter pass reads none of them. Every
+#: other field (the filter's model, the schedule, a field added later) is in its key.
+_TRUTH_FIELDS = ('Phi_r', 'Q_r', 'H_r', 'R_r', 'C_r', 'Gamma', 'Psi', 'xi_u', 'dz')
+_FILTER_FIELDS = tuple(f for f in _ALL_FIELDS if f not in _TRUTH_FIELDS)
+
+
+def _digest(parts: Iterable[Any]) -> bytes:
+    """Content digest of arrays (dtype, shape and bytes), tuples, strings and None."""
+    h = hashlib.blake2b(digest_size=16)
+    for v in parts:
+        if v is None:
+            h.update(b'N;')
+        elif isinstance(v, str | bytes | int | float | bool | tuple):
+            h.update(repr(v).encode() + b';')
+        else:
+            a = np.ascontiguousarray(v)
+            h.update(f'{a.dtype.str}{a.shape};'.encode())
+            h.update(a.tobytes())
+    return h.digest()
+
+
+def _step_sequence(steps: list[Step], fields: tuple[str, ...]) -> bytes:
+    """The digests of ``fields`` of every step, concatenated (16 bytes a step); steps
+    sharing a ``Step`` object (the builder's time-invariant stretches) are digested once."""
+    seen: dict[int, bytes] = {}
+    out = []
+    for st in steps:
+        d = seen.get(id(st))
+        if d is None:
+            d = seen[id(st)] = _digest(getattr(st, f) for f in fields)
+        out.append(d)
+    return b''.join(out)
+
+
+def _head(problem: SensitivityProblem) -> bytes:
+    """What a run depends on besides its steps: sources, initial covariances, outputs."""
+    return _digest([tuple((s.name, s.group, s.kind) for s in problem.sources),
+                    problem.P_r0, problem.P_f0, tuple(problem.output_names)])
+
+
+def _prefix(result: BudgetResult, K: int) -> BudgetResult:
+    """The first K steps of a budget (copies: the stored one stays intact)."""
+    return BudgetResult(
+        times=result.times[:K].copy(), output_names=list(result.output_names),
+        sources=list(result.sources), contributions=result.contributions[:K].copy(),
+        total=result.total[:K].copy(), deterministic=result.deterministic[:K].copy(),
+        filter_mean_square=result.filter_mean_square[:K].copy(),
+        superposition=result.superposition)
+
+
+@dataclass
+class _Stored:
+    head: bytes
+    sequence: bytes
+    times: np.ndarray
+    result: BudgetResult
+
+
+@dataclass
+class PointReuse:
+    """The reuse memo of one process: :meth:`analyse` is a drop-in for
+    :func:`lvnav_fusion.analysis.sensitivity.run`; the counters say what it reused."""
+
+    max_filters: int = 6
+    max_results: int = 6
+    counts: dict[str, int] = field(default_factory=lambda: {
+        'filter_hits': 0, 'filter_misses': 0, 'prefix_hits': 0, 'runs': 0})
+    _filters: OrderedDict = field(default_factory=OrderedDict, repr=False)
+    _results: list[_Stored] = field(default_factory=list, repr=False)
+
+    def analyse(self, problem: SensitivityProblem) -> BudgetResult:
+        """The batched sensitivity analysis of ``problem``, reusing what was seen."""
+        head = _head(problem)
+        sequence = _step_sequence(problem.steps, _ALL_FIELDS)
+        times = np.asarray(problem.times, dtype=float)
+        K = times.size
+        for stored in self._results:
+            if (stored.head == head and stored.times.size >= K
+                    and stored.sequence.startswith(sequence)
+                    and np.array_equal(stored.times[:K], times)
+                    and stored.result.superposition):
+                self.counts['prefix_hits'] += 1
+                return _prefix(stored.result, K)
+        self.counts['runs'] += 1
+        result = run(problem, filter_pass=self._filter_pass)
+        for a in (result.contributions, result.total, result.deterministic,
+                  result.filter_mean_square):
+            a.setflags(write=False)         # kept for the points that are its prefix
+        self._results.insert(0, _Stored(head, sequence, times, result))
+        del self._results[self.max_results:]
+        return result
+
+    def _filter_pass(self, problem: SensitivityProblem, steps: Any, m: int, p: int
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        from lvnav_fusion.analysis.sensitivity.propagation import _filter_pass
+
+        key = (_digest([problem.P_f0, m, p, np.asarray(steps.u_of_k)]),
+               _step_sequence(problem.steps, _FILTER_FIELDS))
+        hit = self._filters.get(key)
+        if hit is not None:
+            self._filters.move_to_end(key)
+            self.counts['filter_hits'] += 1
+            return hit
+        self.counts['filter_misses'] += 1
+        out = _filter_pass(problem, steps, m, p)
+        for a in out:
+            a.setflags(write=False)         # shared by the points that reuse it
+        self._filters[key] = out
+        while len(self._filters) > self.max_filters:
+            self._filters.popitem(last=False)
+        return out
+
+
+_PROCESS: PointReuse | None = None
+
+
+def process_reuse() -> PointReuse:
+    """This process's memo (a Dask worker keeps it across the tasks it runs)."""
+    global _PROCESS
+    if _PROCESS is None:
+        _PROCESS = PointReuse()
+    return _PROCESS
