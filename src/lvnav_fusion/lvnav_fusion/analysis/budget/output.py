@@ -7,6 +7,7 @@ import csv
 import io
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,17 @@ def _histories(budget: Budget, scale: Mapping[str, float] | None):
     return names, grouped, total, res.filter_mean_square * disp
 
 
+def _at_step(budget: Budget, k: int) -> Budget:
+    """The budget cut to its step ``k`` (the histories of one step: a snapshot reads no
+    other; the same arithmetic, element by element)."""
+    res = budget.result
+    one = slice(k, k + 1)
+    return replace(budget, result=replace(
+        res, times=res.times[one], contributions=res.contributions[one],
+        total=res.total[one], deterministic=res.deterministic[one],
+        filter_mean_square=res.filter_mean_square[one]))
+
+
 def _notes(budget: Budget, scale: Mapping[str, float] | None) -> list[str]:
     notes = list(budget.system.notes)
     if not budget.result.superposition:
@@ -72,18 +84,18 @@ def snapshot(budget: Budget, at: float | None = None,
         k = budget.result.step_at(at)
     except ValueError as exc:
         raise BudgetError(str(exc)) from None
-    names, grouped, total, filt = _histories(budget, scale)
+    names, grouped, total, filt = _histories(_at_step(budget, k), scale)
     states = {}
     for o, state in enumerate(budget.result.output_names):
-        ms = float(total[k, o])
+        ms = float(total[0, o])
         states[state] = {
             'unit': budget.system.units[o],
             'rms': math.sqrt(max(ms, 0.0)),
             'mean_square': ms,
-            'filter_mean_square': float(filt[k, o]),
+            'filter_mean_square': float(filt[0, o]),
             'contributions': {
-                g: {'mean_square': float(grouped[k, i, o]),
-                    'fraction': float(grouped[k, i, o] / ms) if ms > 0 else 0.0}
+                g: {'mean_square': float(grouped[0, i, o]),
+                    'fraction': float(grouped[0, i, o] / ms) if ms > 0 else 0.0}
                 for i, g in enumerate(names)
             },
         }
