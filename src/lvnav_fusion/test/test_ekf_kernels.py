@@ -58,6 +58,16 @@ def test_propagate_equals_the_python_float_arithmetic_bit_for_bit(preset):
         assert np.array_equal(model.propagate(x, omega, dt), _python_propagate(model, x, omega, dt))
 
 
+def test_transition_weights_equal_the_python_float_arithmetic_bit_for_bit():
+    rng = np.random.default_rng(4)
+    for V, th in zip(rng.normal(0.0, 20.0, 200), rng.uniform(-7.0, 7.0, 200), strict=True):
+        s, c = math.sin(th), math.cos(th)
+        ss, sc, cc, V2 = s * s, s * c, c * c, V * V
+        expected = np.array((1.0, s, c, ss, sc, cc, V, V * s, V * c, V * ss, V * sc, V * cc,
+                             V2, V2 * s, V2 * c, V2 * ss, V2 * sc, V2 * cc))
+        assert np.array_equal(FilterModel.transition_weights(V, th), expected)
+
+
 def _textbook(x, P, H, R, y, consider=()):
     S = H @ P @ H.T + R
     K = P @ H.T @ np.linalg.inv(S)

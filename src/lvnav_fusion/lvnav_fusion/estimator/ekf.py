@@ -187,9 +187,8 @@ class NavigationEKF:
             return
         model = self.model
         phi_b, q_b, b_b = model._rotation_basis(dt)
-        w = model.transition_weights(*model.transition_point(
-            self._pending_x, self._pending_turn / dt, dt))
-        self._P = self.P_prior = covariance_step(self._P, w, phi_b, q_b, b_b,
+        V, th_mid = model.transition_point(self._pending_x, self._pending_turn / dt, dt)
+        self._P = self.P_prior = covariance_step(self._P, V, th_mid, phi_b, q_b, b_b,
                                                  self._pending_noise / (dt * dt))
         self.x_prior = self.x.copy()
         self._pending_x = None

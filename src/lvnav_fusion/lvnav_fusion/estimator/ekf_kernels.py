@@ -11,8 +11,9 @@ here each step is one call.
   order as Python floats (no fused multiply-adds), so it equals them bit for bit.
 - :func:`covariance_step`: ``P = Phi P Phi^T + Q`` (Eq. 2.10) with ``Phi`` and ``Q`` of
   the model of Eq. 5.3-5.16 assembled from :meth:`FilterModel.transition_at`'s rotation
-  bases and weights, and an extra gyro-noise term ``c B B^T`` (``B Psi B^T`` of Eq. 2.28,
-  the gyro noise of Eq. 5.22) when asked for.
+  bases and :func:`transition_weights` (which ``FilterModel.transition_weights`` calls),
+  and an extra gyro-noise term ``c B B^T`` (``B Psi B^T`` of Eq. 2.28, the gyro noise of
+  Eq. 5.22) when asked for.
 - :func:`gated_update`: residual (headings wrapped), ``S = H P H^T + R``, the NIS gate of
   :func:`lvnav_fusion.estimator.innovation.gate` (Section 3.3.2; 1- and 2-D in closed
   form as :func:`~lvnav_fusion.estimator.innovation.nis`, larger by Cholesky), the gain
@@ -36,7 +37,7 @@ import numpy as np
 from lvnav_fusion.estimator.state import State
 
 __all__ = ['FUSED', 'GATED', 'NUMERICAL', 'covariance_step', 'gated_update',
-           'propagate_mean']
+           'propagate_mean', 'transition_weights']
 
 # Literals, not State lookups: a compiled kernel freezes its globals, and its disk cache
 # is invalidated by this file only (checked against State at import).
@@ -103,17 +104,33 @@ def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
 
 
 @_compiled
-def covariance_step(P: np.ndarray, w: np.ndarray, phi_b: np.ndarray, q_b: np.ndarray,
-                    b_b: np.ndarray, noise: float) -> np.ndarray:
+def transition_weights(V: float, th_mid: float) -> np.ndarray:
+    """The coefficients of ``FilterModel._rotation_basis`` at the mean speed ``V`` and the
+    mid-step heading ``th_mid``: ``w = (1, s, c, s^2, s c, c^2)`` then ``V w``, ``V^2 w``
+    (18,), ``s, c = sin, cos(th_mid)`` (:meth:`FilterModel.transition_weights` is this)."""
+    s, c = math.sin(th_mid), math.cos(th_mid)
+    ss, sc, cc = s * s, s * c, c * c
+    V2 = V * V
+    w = np.empty(18)
+    w[0], w[1], w[2], w[3], w[4], w[5] = 1.0, s, c, ss, sc, cc
+    w[6], w[7], w[8], w[9], w[10], w[11] = V, V * s, V * c, V * ss, V * sc, V * cc
+    w[12], w[13], w[14], w[15], w[16], w[17] = V2, V2 * s, V2 * c, V2 * ss, V2 * sc, V2 * cc
+    return w
+
+
+@_compiled
+def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
+                    q_b: np.ndarray, b_b: np.ndarray, noise: float) -> np.ndarray:
     """``Phi P Phi^T + Q`` over one interval (Eq. 2.10), symmetric (one triangle
     computed, ``Q``'s symmetric part).
 
     ``Phi = w[:12] . phi_b``, ``Q = w . q_b`` (+ ``noise B B^T`` with ``B = w[0, 1, 2,
     6, 7, 8] . b_b`` when ``noise`` is not 0: a gyro noise beyond the model's, the ``B Psi
-    B^T`` of Eq. 2.28),
-    the bases and weights of :meth:`FilterModel.transition_at` (``_rotation_basis``,
-    ``transition_weights``); ``P`` (n, n).
+    B^T`` of Eq. 2.28), ``w`` the :func:`transition_weights` at ``(V, th_mid)`` (the
+    ``FilterModel.transition_point``) and the bases of ``FilterModel._rotation_basis``:
+    :meth:`FilterModel.transition_at`'s products; ``P`` (n, n).
     """
+    w = transition_weights(V, th_mid)
     n = P.shape[0]
     nn = n * n
     phi = np.zeros(nn)
@@ -303,3 +320,17 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
         return NUMERICAL, value, y, S, K, x, P
     xn[_THETA] = _wrap(xn[_THETA])
     return FUSED, value, y, S, K, xn, Pn
+
+
+def warm() -> None:
+    """Compile every kernel (or load it from the disk cache) for the argument types the
+    filter passes: ``make setup`` runs this once, so that the first processes of a fresh
+    clone (two test workers, a node's first message) load instead of compiling."""
+    n = 6
+    x, P, none = np.zeros(n), np.eye(n), np.zeros(0)
+    propagate_mean(x, 0.0, 0.1, 1.0, np.zeros((0, 3)))
+    transition_weights(1.0, 0.0)                 # FilterModel.transition_weights' entry
+    covariance_step(P, 1.0, 0.0, np.zeros((12, n * n)), np.zeros((18, n * n)),
+                    np.zeros((6, n)), 0.0)
+    gated_update(x, P, np.eye(1, n), np.eye(1), np.zeros(1), none, False, math.inf,
+                 np.zeros(0, np.int64))

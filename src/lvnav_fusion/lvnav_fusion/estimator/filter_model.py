@@ -87,7 +87,7 @@ from lvnav_fusion.estimator.discretize import (
     discretize_block,
     kinematic_discrete,
 )
-from lvnav_fusion.estimator.ekf_kernels import propagate_mean
+from lvnav_fusion.estimator.ekf_kernels import propagate_mean, transition_weights
 from lvnav_fusion.estimator.state import KINEMATIC_STATES, POSITION, State
 from lvnav_fusion.sensors import gps, odometer
 from lvnav_fusion.sensors.gyro import gyro_rate_from_volts, nominal_gyro_scale_factor
@@ -330,12 +330,9 @@ class FilterModel:
     def transition_weights(V: float, th_mid: float) -> np.ndarray:
         """The coefficients of :meth:`_rotation_basis` at ``(V, th_mid)``: ``w = (1, s, c,
         s^2, s c, c^2)`` then ``V w``, ``V^2 w`` (18,): ``Phi = w[:12] . phi_b``, ``Q = w .
-        q_b``, ``B = w[0, 1, 2, 6, 7, 8] . b_b``."""
-        s, c = math.sin(th_mid), math.cos(th_mid)
-        ss, sc, cc = s * s, s * c, c * c
-        V2 = V * V
-        return np.array((1.0, s, c, ss, sc, cc, V, V * s, V * c, V * ss, V * sc, V * cc,
-                         V2, V2 * s, V2 * c, V2 * ss, V2 * sc, V2 * cc))
+        q_b``, ``B = w[0, 1, 2, 6, 7, 8] . b_b`` (compiled: ``ekf_kernels.transition_weights``,
+        which the EKF's covariance step calls)."""
+        return transition_weights(float(V), float(th_mid))
 
     def _rotation_basis(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pieces of :meth:`_error_discrete` rotated to the global frame, as bases in
