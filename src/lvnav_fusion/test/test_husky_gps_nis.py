@@ -17,7 +17,9 @@ one definition, which a consistent filter meets on simulated drives (0.998). On 
   at lag 1), with or without the test;
 - the same holds for a filter-free predictor: the fitted process alone, run as a Kalman
   predictor over the fix residuals (fix minus the wheel speed integrated along the fused
-  heading), gives NIS ~2.8 in the event and ~1.08 elsewhere.
+  heading), gives NIS ~2.8 in the event and ~1.08 elsewhere;
+- a whole-drive mean inside its bounds is no proof: a first-order bias fitted to the same
+  residuals gets one (1.03) from an event far above and a rest far below its bounds.
 """
 
 import contextlib
@@ -26,7 +28,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 from test_fuse_startup import HUSKY, HUSKY_CONFIG
-from test_husky_noise import _fix_error, _series
+from test_husky_noise import _first_order, _fit, _fix_error, _half_structure, _series
 
 from lvnav_fusion.cli import fuse
 from lvnav_fusion.sensors.gps import GpsParams
@@ -34,7 +36,7 @@ from lvnav_sim.config import load_config
 from lvnav_sim.frames import enu_from_geodetic
 from lvnav_sim.processes import RandomConstant, StackedProcess
 
-pytestmark = pytest.mark.slow        # three passes of the filter over the 395 s bag
+pytestmark = pytest.mark.slow        # four passes of the filter over the 395 s bag
 
 EVENT_S = (28.0, 64.0)               # after the first fix
 MEASURED_GPS = {                     # validation.md: the structure-function fit, E and N averaged
@@ -96,6 +98,7 @@ def runs(tmp_path_factory):
         o.header.frame_id == 'map',
         2 * np.arctan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w)))
     out['bag'] = (speed, fix, fused[fused[:, 1] > 0][:, [0, 2]])
+    out['tmp'] = tmp
     return out
 
 
@@ -200,3 +203,38 @@ def test_a_filter_free_predictor_with_the_fitted_process_gives_the_same_picture(
     dgps = [_predictor_nis(tf, e, configured.axis_process(), R_fix) for e in errors]
     assert np.mean([n for n, _ in dgps]) > 2.0
     assert min(_lag1(z) for _, z in dgps) > 0.9
+
+
+@pytest.fixture(scope='module')
+def first_order(runs):
+    """The filter with a first-order Gauss-Markov bias fitted to the same structure
+    functions (white part and sigma at the fit's bounds: in effect a random walk, psd
+    2 sigma^2 / tau 0.12-0.16 m^2/s, tau 1200-1600 s), the second-order fit's white 0.11 m
+    as R, the innovation test on."""
+    tf, errors = _fix_error(runs['bag'])
+    fits = [_fit(*_half_structure(tf, e), _first_order)[0] for e in errors]
+    tau_s = float(np.mean([1 / p[2] for p in fits]))
+    psd = float(np.mean([2 * p[1] ** 2 * p[2] for p in fits]))
+    overrides = {'gps.mode': 'dgps', 'fusion.gps.covariance': 'model',
+                 'filter.gps_noise_rms_m': 0.11, 'filter.gps.dgps.lambda_tau_s': tau_s,
+                 'filter.gps.dgps.lambda_psd': psd, 'filter.gps.dgps.xi_psd': 0.0}
+    return _gps_run(runs['tmp'] / 'first_order', overrides, runs['bag'][1][0, 0]), tau_s, psd
+
+
+def test_a_whole_drive_mean_inside_its_bounds_is_no_consistency(first_order):
+    """The first-order fit (36-39 % misfit against the second-order's 7 %) lands the
+    whole-drive mean inside its bounds (1.03) for the wrong reason: the event far above
+    (5.6, 19 gated) offsets a rest far below (0.57: S twice the innovations' power), 31
+    fixes gated where a white chi-square gates 0.1, innovations correlated 0.5-0.8. The
+    mean NIS alone does not decide the acceptance line; the windows and the lag-1
+    correlation do."""
+    run, tau_s, psd = first_order
+    assert tau_s > 1000.0 and 0.1 < psd < 0.2
+    nis = run['nis']
+    lo, hi = _bounds(len(nis))
+    assert lo < nis.mean() < hi
+    quiet = _window(run, EVENT_S[1])
+    assert nis[quiet].mean() < 0.8 * _bounds(quiet.sum())[0]
+    assert nis[_window(run, *EVENT_S)].mean() > 4.0
+    assert (~run['accepted']).sum() > 20
+    assert _lag1(run['z'][:, 1]) > 0.5
