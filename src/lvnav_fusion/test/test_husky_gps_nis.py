@@ -8,8 +8,8 @@ one definition, which a consistent filter meets on simulated drives (0.998). On 
 
 - 28-64 s after the first fix the fixes run at 1.6 m/s and then stall at ~0.2 m/s while
   the wheels say 1.0 m/s throughout, and the fix altitude falls ~27 m; the receiver's
-  covariance stays at its smallest. That one event holds every gated fix of the
-  configured run and ~40 % of its NIS sum;
+  covariance does not flag it (its smallest value over 44-52 s). That one event holds
+  every gated fix of the configured run and ~40 % of its NIS sum;
 - the rest of the drive (64-395 s) is consistent with the bias model measured from the
   fix residuals (white 0.11 m + second-order Gauss-Markov, beta 0.185 1/s, psd 0.072
   m^2/s^3): NIS inside its bounds, innovations nearly white, when the innovation test is
@@ -108,7 +108,7 @@ def _window(run, lo_s, hi_s=np.inf):
 
 def test_the_fixes_run_ahead_of_the_wheels_then_stall_28_to_64_s_after_the_first(runs):
     """Filter-free: the fixes' chord speed against the wheels' mean speed, the altitude,
-    and the receiver's covariance (0.64 m^2, its smallest, through the stall)."""
+    and the receiver's covariance (0.64 m^2, its smallest, over 44-52 s)."""
     speed, fix, _ = runs['bag']
     enu = np.asarray(enu_from_geodetic(fix[:, 1], fix[:, 2], fix[:, 3], *fix[0, 1:4]))
     t, ts = fix[:, 0] - fix[0, 0], speed[:, 0] - fix[0, 0]
