@@ -23,12 +23,14 @@ free cores, the scaling cannot reach 2.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import time
 from typing import Any
 
 from lvnav_fusion.sweep import budget_point, grid, open_client, parse_sweep, run_sweep
+from lvnav_fusion.sweep.farm import _auto_chunk
 
 GM_1000 = {
     'preset': 'gm-example',
@@ -40,12 +42,26 @@ GM_1000 = {
 }
 SA_ON_4 = {'preset': 'sa-on', 'axes': {'gps.mode': ['sa_on', 'dgps'],
                                        'odometer.nominal_scale_factor_m_per_pulse': [0.1, 0.2]}}
+#: The bundled sensor-selection sweep (54 sa-on points: GPS service x gyro noise x odometer
+#: resolution x outage length): points share work (sweep/reuse.py).
+SELECTION = 'sensor-selection.yaml'
 
 
 def _warm() -> None:
-    """Import what a point needs (a worker's first task would otherwise)."""
-    import lvnav_fusion.analysis.budget
+    """Import what a point needs and load the compiled kernels (a worker's first task
+    would otherwise): one short budget."""
+    from lvnav_fusion.analysis.budget import compute
+
+    compute('sa-on', {'run.duration_s': 20.0, 'gps.outages': [[10.0, 20.0]]})
     import lvnav_fusion.sweep.evaluate  # noqa: F401
+
+
+def _selection():
+    from importlib import resources
+
+    from lvnav_fusion.sweep import load_sweep
+
+    return load_sweep(resources.files('lvnav_fusion').joinpath('config', 'sweeps', SELECTION))
 
 
 def _process_cpu() -> tuple[float, int]:
@@ -82,19 +98,49 @@ def _sweep_on(spec, n_workers: int) -> dict[str, float]:
     assert outcome.report['n_ok'] == len(rows) == len(grid(spec)), 'a benchmark point failed'
     budget_s = sum(r['budget_s'] for r in rows)
     worker_cpu = worker1 - worker0
+    n_tasks = math.ceil(len(rows) / _auto_chunk(len(rows), n_workers,
+                                                len(spec.axes[-1].values)))
     return {'points_per_s': len(rows) / outcome.wall_s, 'wall_s': outcome.wall_s,
             'share': budget_s / (n_workers * outcome.wall_s), 'startup_s': startup,
             'cpu_s': worker_cpu + (nanny1 - nanny0) + client_cpu,
-            'cores': worker_cpu / outcome.wall_s, 'n': len(rows)}
+            'worker_cpu_s': worker_cpu, 'client_cpu_s': client_cpu + (nanny1 - nanny0),
+            'point_cpu_s': sum(r['cpu_s'] for r in rows),
+            'cores': worker_cpu / outcome.wall_s, 'n': len(rows), 'tasks': n_tasks}
 
 
-def _serial(spec, n: int) -> tuple[float, float]:
-    """``(points/s, CPU seconds a point)`` of a plain loop over the first ``n`` points."""
+def _serial(spec, n: int | None = None) -> tuple[float, float]:
+    """``(points/s, CPU seconds a point)`` of a plain loop over the first ``n`` points,
+    each computed alone (``lvnav budget``'s work, no reuse between points)."""
     points = grid(spec)[:n]
     t0, c0 = time.perf_counter(), time.process_time()
     for p in points:
         budget_point(spec.preset, p.overrides, spec.at)
     return len(points) / (time.perf_counter() - t0), (time.process_time() - c0) / len(points)
+
+
+def _sa_on_rows(name: str, label: str, spec, sweep: dict[str, float],
+                alone_cpu: float) -> dict[str, dict[str, Any]]:
+    """The rows of an sa-on sweep on 2 workers: rate, CPU a point, Dask's share."""
+    n = sweep['n']
+    cpu_point = sweep['cpu_s'] / n
+    overhead = 1.0 - sweep['point_cpu_s'] / sweep['cpu_s']
+    return {
+        f'sweep_{name}_points_per_s_2workers': _row(
+            sweep['points_per_s'], 'points/s', f'{label}, 2 workers ({sweep["cores"]:.2f} '
+            f'cores; load average {os.getloadavg()[0]:.1f}); baseline: 2 cores / the CPU '
+            f'a point costs computed alone (the rate of an idle machine without reuse)',
+            2.0 / alone_cpu, sweep['points_per_s'] * alone_cpu / 2.0),
+        f'sweep_{name}_cpu_per_point': _row(
+            cpu_point, 's', f'{label}: every CPU s of the sweep (workers '
+            f'{sweep["worker_cpu_s"] / n:.3f}, client + scheduler + nannies '
+            f'{sweep["client_cpu_s"] / n:.3f} s a point) / points; baseline: a point '
+            f'computed alone; 2 / value = the idle 2-core rate '
+            f'{2.0 / cpu_point:.1f} points/s', alone_cpu, alone_cpu / cpu_point),
+        f'sweep_{name}_dask_overhead_share': _row(
+            overhead, 'fraction', f'{label}: 1 - CPU inside the points (timed in the '
+            f'workers) / every CPU s of the sweep; {n / sweep["tasks"]:.1f} points a '
+            f'task ({sweep["tasks"]} tasks)'),
+    }
 
 
 def _row(value, unit, what, baseline=None, ratio=None) -> dict[str, Any]:
@@ -111,6 +157,10 @@ def run() -> dict[str, dict[str, Any]]:
     serial = 0.5 * (before + after)                    # before and after: load drifts
     cpu_point = 0.5 * (cpu_before + cpu_after)
     sa_on = _sweep_on(lv, 2)
+    _, sa_on_alone = _serial(lv)
+    selection = _selection()
+    _, selection_alone = _serial(selection)
+    chosen = _sweep_on(selection, 2)
     load_end = os.getloadavg()[0]
     eff = {k: cpu_point * r['n'] / r['cpu_s'] for k, r in (('one', one), ('two', two))}
     return {
@@ -141,6 +191,10 @@ def run() -> dict[str, dict[str, Any]]:
         'sweep_sa_on_points_per_s_2workers': _row(
             sa_on['points_per_s'], 'points/s', f'4-point sa-on (19-state) budget sweep, 2 '
             f'workers ({sa_on["cores"]:.2f} cores); budget share {sa_on["share"]:.2f}'),
+        **_sa_on_rows('sa_on4', '4-point sa-on (GPS service x odometer resolution: '
+                      'nothing shared)', lv, sa_on, sa_on_alone),
+        **_sa_on_rows('selection54', f'54-point sa-on {SELECTION}', selection, chosen,
+                      selection_alone),
     }
 
 

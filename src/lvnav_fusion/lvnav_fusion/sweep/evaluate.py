@@ -125,11 +125,11 @@ def aggregate_monte_carlo(runs: Sequence[Mapping[str, Sequence[float]]],
 def evaluate_point(task: PointTask,
                    point_fn: Callable[..., list[dict[str, Any]]] | None = None) -> dict[str, Any]:
     """Compute one point; never raises: a failure is returned as the row's error."""
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     row: dict[str, Any] = {
         'index': task.point.index, 'id': task.point.id, 'point': _plain(task.point.coords),
         'status': 'ok', 'error': None, 'budget': None, 'top_groups': None,
-        'monte_carlo': None, 'budget_s': 0.0, 'elapsed_s': 0.0,
+        'monte_carlo': None, 'budget_s': 0.0, 'elapsed_s': 0.0, 'cpu_s': 0.0,
         'host': _host(),
     }
     try:
@@ -155,6 +155,7 @@ def evaluate_point(task: PointTask,
             'traceback': ''.join(traceback.format_exception(exc)[-3:]),
         }
     row['elapsed_s'] = time.perf_counter() - start
+    row['cpu_s'] = time.thread_time() - cpu        # this thread's CPU: the point's own
     return row
 
 
@@ -200,7 +201,8 @@ def _failure(exc: BaseException) -> dict[str, str]:
 def _empty_row(task: PointTask) -> dict[str, Any]:
     return {'index': task.point.index, 'id': task.point.id, 'point': _plain(task.point.coords),
             'status': 'ok', 'error': None, 'budget': None, 'top_groups': None,
-            'monte_carlo': None, 'budget_s': 0.0, 'elapsed_s': 0.0, 'host': 'client'}
+            'monte_carlo': None, 'budget_s': 0.0, 'elapsed_s': 0.0, 'cpu_s': 0.0,
+            'host': 'client'}
 
 
 def _mc_batch(preset: str, overrides: Mapping[str, Any], at: Sequence[float | None] | None,

@@ -77,7 +77,7 @@ def _head(problem: SensitivityProblem) -> bytes:
 
 
 def _prefix(result: BudgetResult, K: int) -> BudgetResult:
-    """The first K steps of a budget (copies: the stored one stays intact)."""
+    """The first K steps of a budget, as copies (the stored one stays intact)."""
     return BudgetResult(
         times=result.times[:K].copy(), output_names=list(result.output_names),
         sources=list(result.sources), contributions=result.contributions[:K].copy(),
@@ -121,10 +121,8 @@ class PointReuse:
                 return _prefix(stored.result, K)
         self.counts['runs'] += 1
         result = run(problem, filter_pass=self._filter_pass)
-        for a in (result.contributions, result.total, result.deterministic,
-                  result.filter_mean_square):
-            a.setflags(write=False)         # kept for the points that are its prefix
-        self._results.insert(0, _Stored(head, sequence, times, result))
+        # a copy is kept (the caller owns the one it gets; a prefix point gets its own)
+        self._results.insert(0, _Stored(head, sequence, times, _prefix(result, K)))
         del self._results[self.max_results:]
         return result
 
@@ -138,15 +136,14 @@ class PointReuse:
         if hit is not None:
             self._filters.move_to_end(key)
             self.counts['filter_hits'] += 1
-            return hit
-        self.counts['filter_misses'] += 1
-        out = _filter_pass(problem, steps, m, p)
-        for a in out:
-            a.setflags(write=False)         # shared by the points that reuse it
-        self._filters[key] = out
-        while len(self._filters) > self.max_filters:
-            self._filters.popitem(last=False)
-        return out
+        else:
+            self.counts['filter_misses'] += 1
+            hit = self._filters[key] = _filter_pass(problem, steps, m, p)
+            while len(self._filters) > self.max_filters:
+                self._filters.popitem(last=False)
+        # each run gets its own copy (a few ms: the kept one stays as computed, whatever
+        # the propagation does with its arrays; writable, as the compiled kernels take them)
+        return tuple(a.copy() for a in hit)
 
 
 _PROCESS: PointReuse | None = None
