@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lvnav_fusion.analysis.sensitivity import kernels
 from lvnav_fusion.analysis.sensitivity.filter_update import (
     _filter_gain,
     _substitution,
@@ -41,17 +42,41 @@ def _filter_pass(problem: SensitivityProblem, steps: _Steps, m: int, p: int
     Returns ``KK`` (K x m x (m + p)): the update ``x_hat^+ = IKH x_hat^- + K z`` of each step
     as ``[IKH | K]``, the gain padded to every measurement row (zero columns for rows not
     measured; with a substitution, ``Step.substitute``, folded in), and ``P_f^-`` (K+1 x m x
-    m). Per step: ``M = J P J^T`` with ``J = [H; I; Phi]`` gives ``H P H^T``, ``P H^T`` and
-    ``Phi P H^T`` in two products; ``[K; Phi K] = M[:, H] S^-1``; ``P^-_k+1 = Phi P Phi^T -
-    Phi K (H P Phi^T) + Q`` (Eq. 2.7 and 2.10 in one). A substituting step takes the
-    general path (:func:`_filter_gain`, :func:`_substitution`).
+    m). Without a substitution, one compiled call (:func:`kernels.filter_pass`: ``K = (H
+    P)^T S^-1``, ``P^-_k+1 = Phi P Phi^T - (Phi K)(H P Phi^T) + Q``, Eq. 2.7 and 2.10 in
+    one); with one, a Python loop over the steps (:func:`_filter_pass_general`).
     """
+    consts = _filter_consts(steps, m)
+    if any(isinstance(c, str) for c in consts):
+        return _filter_pass_general(problem, steps, m, p, consts)
+    U = len(steps.uniq)
+    H, R = np.zeros((U, p, m)), np.zeros((U, p, p))
+    rows, npk = np.zeros((U, p), np.intp), np.zeros(U, np.intp)
+    for u, (st, mask) in enumerate(zip(steps.uniq, steps.masks, strict=True)):
+        at = np.flatnonzero(mask)
+        npk[u], rows[u, :at.size] = at.size, at
+        H[u, :at.size] = st.H_f[at]
+        R[u, :at.size, :at.size] = st.R_f[np.ix_(at, at)]
+    KK = np.empty((steps.u_of_k.size, m, m + p))
+    P = np.empty((steps.u_of_k.size + 1, m, m))
+    P[0] = problem.P_f0
+    kernels.filter_pass(steps.u_of_k, H, R, rows, npk, steps.stack(lambda st: st.Phi_f),
+                        steps.stack(lambda st: st.Q_f), np.asarray(problem.P_f0, float), KK, P)
+    return KK, P
+
+
+def _filter_pass_general(problem: SensitivityProblem, steps: _Steps, m: int, p: int,
+                         consts: list) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_filter_pass` step by step in numpy, for problems with a substituting step
+    (the general path, :func:`_filter_gain` and :func:`_substitution`, at those steps).
+    Per other step: ``M = J P J^T`` with ``J = [H; I; Phi]`` gives ``H P H^T``, ``P H^T``
+    and ``Phi P H^T`` in two products; ``[K; Phi K] = M[:, H] S^-1``; ``P^-_k+1 = Phi P
+    Phi^T - Phi K (H P Phi^T) + Q``."""
     Ks = len(problem.steps)
     P = np.empty((Ks + 1, m, m))
     P[0] = problem.P_f0
     K_c = np.zeros((Ks, m, p))                   # gains, compact: measured rows first
     special: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    consts = _filter_consts(steps, m)
     for k in range(Ks):
         u = steps.u_of_k[k]
         st, c, Pk = steps.uniq[u], consts[u], P[k]

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from lvnav_fusion.analysis.sensitivity.problem import SensitivityProblem, Step
+from lvnav_fusion.analysis.sensitivity.problem import SensitivityProblem
 from lvnav_fusion.analysis.sensitivity.structure import _Steps, _supports
 
 
@@ -69,100 +69,56 @@ class _Layout:
         for i, sup in enumerate(supports):
             self.idx[i, :len(sup)] = sup
         self.V, self.p0_to_src = _signed_factors(problem.P_r0)
-        self._memo: dict = {}
 
-    def _part(self, key: tuple, make):
-        """Memoized by the identity of the input arrays (the builder shares them)."""
-        got = self._memo.get(key)
-        if got is None:
-            got = self._memo[key] = make()
-        return got
+    def stacks(self, steps: _Steps) -> dict[str, np.ndarray]:
+        """The arguments of :func:`kernels.time_loop` that do not depend on the filter's
+        gain, one per distinct step (Eq. 2.20-2.28): the reference matrices padded with
+        the dummy state, the total's noise, the R sources' signed factors, the Q and Psi
+        sources' blocks at their own states. Arrays the steps share are computed once."""
+        m, b, idx, nq = self.m, self.b, self.idx, self.nq
+        ext = _pad_state
+        memo: dict = {}
 
-    def consts(self, st: Step) -> dict[str, np.ndarray]:
-        """The matrices of Eq. 2.20-2.28 that do not depend on the filter's gain."""
-        got = self._memo.get(id(st))
-        if got is not None:
+        def part(key: tuple, make):
+            got = memo.get(key)
+            if got is None:
+                got = memo[key] = make()
             return got
-        n, m, b, idx, nq = self.n, self.m, self.b, self.idx, self.nq
-        N, SB = n + m, self.order.size
-        ext, part = _pad_state, self._part
 
-        def noise():
-            BPsiB = np.matmul(np.matmul(st.B, st.Psi), st.B.T)
-            Qt = np.zeros((N, N))
-            Qt[:n, :n] = st.Q_r.sum(axis=0)
-            Qt[n:, n:] = BPsiB.sum(axis=0)
-            Qb = np.zeros((SB, b + m, b + m))
-            if nq:
-                Qb[:nq, :b, :b] = ext(st.Q_r, True, True)[np.arange(nq)[:, None, None],
-                                                          idx[:nq, :, None], idx[:nq, None, :]]
-            Qb[nq + self.nr:, b:, b:] = BPsiB
-            return Qt, Qb
+        def r_factors(R_r):
+            L, to_src = _signed_factors(R_r)
+            src = np.abs(to_src).argmax(axis=1) + nq if to_src.size else np.zeros(0, int)
+            return L, to_src.sum(axis=1), src
 
-        Qt, Qb = part(('Q', id(st.Q_r), id(st.B), id(st.Psi)), noise)
-        L_R, R_to_src = part(('R', id(st.R_r)), lambda: _signed_factors(st.R_r))
-        BG, BG_i = part(('BG', id(st.B), id(st.Gamma)), lambda: (
-            st.B @ st.Gamma, ext(st.B @ st.Gamma, False, True)[:, idx].transpose(1, 0, 2)))
-        got = {
-            'PC': part(('PC', id(st.Phi_f), id(st.C_f)),
-                       lambda: np.vstack([st.Phi_f, st.C_f])),
-            'Phi_r': st.Phi_r, 'BG': BG, 'H_r': st.H_r, 'C_r': st.C_r, 'Qt': Qt,
-            'L_R': L_R, 'R_to_src': R_to_src, 'Qb': Qb, 'BG_i': BG_i,
-            'Phi_i': part(('Phi', id(st.Phi_r)), lambda: ext(st.Phi_r, True, True)[
-                idx[:, :, None], idx[:, None, :]]),
-            'H_all': part(('H', id(st.H_r)), lambda: ext(st.H_r, False, True)[:, idx]
-                          .reshape(st.H_r.shape[0], SB * b)),
-            'C_i': part(('C', id(st.C_r)), lambda: ext(st.C_r, False, True)[:, idx]
-                        .transpose(1, 0, 2)),
+        def psi(B, Psi):
+            BPsiB = np.matmul(np.matmul(B, Psi), B.T)
+            return BPsiB, BPsiB.sum(axis=0)
+
+        def q_blocks(Q_r):
+            return ext(Q_r[:nq], True, True)[np.arange(nq)[:, None, None],
+                                             idx[:nq, :, None], idx[:nq, None, :]]
+
+        R = [part(('R', id(st.R_r)), lambda st=st: r_factors(st.R_r)) for st in steps.uniq]
+        P = [part(('Psi', id(st.B), id(st.Psi)), lambda st=st: psi(st.B, st.Psi))
+             for st in steps.uniq]
+        r = max(x[0].shape[1] for x in R)
+        L_R = np.zeros((len(R), R[0][0].shape[0], r))
+        r_sign, r_src = np.zeros((len(R), r)), np.zeros((len(R), r), np.intp)
+        for u, (L, sign, src) in enumerate(R):
+            L_R[u, :, :L.shape[1]], r_sign[u, :sign.size], r_src[u, :src.size] = L, sign, src
+        stack = steps.stack
+        return {
+            'Phi_e': stack(lambda st: part(('Phi', id(st.Phi_r)),
+                                           lambda: ext(st.Phi_r, True, True))),
+            'BG': stack(lambda st: part(('BG', id(st.B), id(st.Gamma)),
+                                        lambda: ext(st.B @ st.Gamma, False, True))),
+            'H_r': stack(lambda st: ext(st.H_r, False, True)),
+            'C_r': stack(lambda st: ext(st.C_r, False, True)),
+            'Phi_f': stack(lambda st: st.Phi_f), 'C_f': stack(lambda st: st.C_f),
+            'Qr': stack(lambda st: part(('Qr', id(st.Q_r)), lambda: st.Q_r.sum(axis=0))),
+            'Qf': np.array([x[1] for x in P]),
+            'L_R': L_R, 'r_sign': r_sign, 'r_src': r_src,
+            'Qq': stack(lambda st: part(('Qq', id(st.Q_r)), lambda: q_blocks(st.Q_r))
+                        ).reshape(len(R), nq, b, b),
+            'Qpsi': np.array([x[0] for x in P]).reshape(len(R), -1, m, m),
         }
-        self._memo[id(st)] = got
-        return got
-
-
-def _segments(u_of_k: np.ndarray, longest: int) -> list[tuple[int, int]]:
-    """Stretches ``[a, e)`` of consecutive steps sharing one distinct step, at most
-    ``longest`` long: within one, every constant of Eq. 2.20-2.28 is one matrix."""
-    cuts = np.flatnonzero(np.diff(u_of_k)) + 1
-    out = []
-    for a, e in zip(np.r_[0, cuts], np.r_[cuts, u_of_k.size], strict=True):
-        out.extend((int(x), int(min(e, x + longest))) for x in range(a, e, longest))
-    return out
-
-
-#: Stretches shorter than this are merged (their constants stacked per step).
-_SHORT = 16
-#: Constants of :meth:`_Layout.consts` that are the same for every step of a chunk.
-_SHARED = ('R_to_src',)
-
-
-def _chunks(steps: _Steps, lay: _Layout, longest: int):
-    """``(a, e, consts, single)`` for the propagation: a long stretch of one distinct step
-    with its constants as single matrices (``single``), or consecutive short stretches (a
-    turn, a wandering nominal) merged, their constants stacked per step."""
-    u_of_k = steps.u_of_k
-    group: list[tuple[int, int]] = []
-
-    def merged():
-        a, e = group[0][0], group[-1][1]
-        group.clear()
-        if np.all(u_of_k[a:e] == u_of_k[a]):
-            return a, e, lay.consts(steps.uniq[u_of_k[a]]), True
-        per = [lay.consts(steps.uniq[u]) for u in u_of_k[a:e]]
-        return a, e, {name: per[0][name] if name in _SHARED else np.array([c[name] for c in per])
-                      for name in per[0]}, False
-
-    for a, e in _segments(u_of_k, longest):
-        k = lay.consts(steps.uniq[u_of_k[a]])
-        if e - a >= _SHORT:
-            if group:
-                yield merged()
-            yield a, e, k, True
-            continue
-        if group:
-            k0 = lay.consts(steps.uniq[u_of_k[group[0][0]]])
-            if (e - group[0][0] > longest or k['L_R'].shape != k0['L_R'].shape
-                    or not np.array_equal(k['R_to_src'], k0['R_to_src'])):
-                yield merged()
-        group.append((a, e))
-    if group:
-        yield merged()
