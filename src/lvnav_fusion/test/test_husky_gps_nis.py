@@ -3,8 +3,9 @@ acceptance line "NIS per input inside its 95 % bounds"; docs/validation.md "Why 
 NIS is outside its bounds").
 
 The mean NIS per dimension of ``lvnav fuse``'s report is over every fix update, gated ones
-included, and its bounds are those of a mean of ``2 N`` independent chi-square(1) terms:
-one definition, which a consistent filter meets on simulated drives (0.998). On the bag:
+included, and its bounds are those of a mean of ``2 N`` independent chi-square(1) terms
+(the Monte Carlo's, 0.998 for a consistent filter on simulated drives, keeps the accepted
+updates only: the same when almost nothing is gated; 1.13 against 1.53 here). On the bag:
 
 - 28-64 s after the first fix the fixes run at 1.6 m/s and then stall at ~0.2 m/s while
   the wheels say 1.0 m/s throughout, and the fix altitude falls ~27 m; the receiver's
@@ -130,13 +131,14 @@ def test_the_fixes_run_ahead_of_the_wheels_then_stall_28_to_64_s_after_the_first
 
 def test_the_configured_gps_nis_is_the_event_and_correlated_innovations(runs):
     """The configured run (the thesis's DGPS bias states, the receiver's covariance as R):
-    whole-drive NIS 1.53, all 20 gated fixes inside the event, which holds ~40 % of the NIS
-    sum; outside it the mean is still above its bounds and the innovations are correlated
-    0.97-0.98 at lag 1 (not white, as a consistent filter's are), the innovation test off
-    too."""
+    whole-drive NIS 1.53 (accepted fixes 1.13), all 20 gated fixes inside the event, which
+    holds ~40 % of the NIS sum; outside it the mean is still above its bounds and the
+    innovations are correlated 0.97-0.98 at lag 1 (not white, as a consistent filter's
+    are), the innovation test off too."""
     run = runs['configured']
     nis, acc = run['nis'], run['accepted']
     assert nis.mean() > _bounds(len(nis))[1]
+    assert nis[acc].mean() > _bounds(acc.sum())[1]              # 1.13: gated ones out
     event = _window(run, *EVENT_S)
     assert (~acc).sum() >= 15 and not np.any(~acc & ~event)
     assert nis[event].sum() > 0.3 * nis.sum()
