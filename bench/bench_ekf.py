@@ -8,7 +8,13 @@
   an SA bias: after a few hundred cycles the gate rejects most of them (the count
   fused is in the 'what' text). ``ekf_cycles_all_fused``: the same with the fix
   ``h(x)`` plus the noise, every update fused (like filterpy, which does not gate).
-  Each the best of three rounds, the three alternated in each round.
+  Each the best of three rounds, the three alternated in each round; the 'what' text
+  gives the rate in CPU time too (the process's own time: fairer on a loaded machine).
+  The filter's arithmetic is compiled (``estimator/ekf_kernels.py``, numba).
+- ``ekf_first_cycle_fresh_process``: a new Python process imports the filter and runs one
+  predict + GPS + compass update, numba's disk cache warm (what every node start and test
+  process pays); baseline = the same with an empty cache (``NUMBA_CACHE_DIR`` a new
+  directory: the kernels compiled, as after an edit of ``ekf_kernels.py``).
 - ``montecarlo_sa_off_100``: ``lvnav montecarlo --preset sa-off --runs 100`` (the
   default: both filters, one process, 1500 s runs, the budget included), the EKF
   vectorized over the runs (``montecarlo.batch_fusion``). Aim (issue 15): under 20 s.
@@ -36,17 +42,19 @@ from lvnav_sim.config import load_config
 
 
 def _ours(model: FilterModel, x0: np.ndarray, noise: np.ndarray,
-          consistent: bool) -> tuple[float, int]:
-    """``(cycles/s, updates fused)`` of ``NavigationEKF`` over ``noise``'s rows."""
+          consistent: bool) -> tuple[float, float, int]:
+    """``(cycles/s, cycles per CPU second, updates fused)`` of ``NavigationEKF`` over
+    ``noise``'s rows."""
     H = model.measure('gps', x0)[1]
     ekf = NavigationEKF(model, x0)
     fused = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(len(noise)):
         ekf.predict(1e-3, 0.1)
         fused += ekf.update('gps', (H @ ekf.x if consistent else ekf.x[:2])
                             + noise[k]).accepted
-    return len(noise) / (time.perf_counter() - t0), fused
+    return (len(noise) / (time.perf_counter() - t0), len(noise) / (time.process_time() - c0),
+            fused)
 
 
 def _filterpy(model: FilterModel, x0: np.ndarray, noise: np.ndarray) -> float:
@@ -67,21 +75,75 @@ def _filterpy(model: FilterModel, x0: np.ndarray, noise: np.ndarray) -> float:
     return len(noise) / (time.perf_counter() - t0)
 
 
-def _cycles(rounds: int = 3) -> tuple[float, int, float, float]:
-    """``(cycles/s, updates fused of 20,000, cycles/s with every update fused,
-    filterpy's)``: each the best of ``rounds`` rounds, the three alternated (a loaded
-    machine slows them alike)."""
+def _cycles(rounds: int = 3) -> tuple[list[float], int]:
+    """``([cycles/s, the same per CPU s, both with every update fused, filterpy's
+    cycles/s], updates fused of 20,000)``: each the best of ``rounds`` rounds, the three
+    alternated (a loaded machine slows them alike)."""
     model = FilterModel.from_config(load_config('sa-on'))
     x0 = np.zeros(model.n)
     x0[2] = 10.0
     noise = np.random.default_rng(1).normal(0.0, 1.4, (20000, 2))
-    best = [0.0, 0.0, 0.0]
+    _ours(model, x0, noise[:10], consistent=True)      # the kernels loaded (or compiled)
+    best = [0.0] * 5
     for _ in range(rounds):
-        gated, fused = _ours(model, x0, noise, consistent=False)
-        rates = (gated, _ours(model, x0, noise[:10000], consistent=True)[0],
+        gated, gated_cpu, fused = _ours(model, x0, noise, consistent=False)
+        rates = (gated, gated_cpu, *_ours(model, x0, noise[:10000], consistent=True)[:2],
                  _filterpy(model, x0, noise[:5000]))
         best = [max(b, r) for b, r in zip(best, rates, strict=True)]
-    return best[0], fused, best[1], best[2]
+    return best, fused
+
+
+_FIRST_CYCLE = """
+import json, sys, time
+t0, c0 = time.perf_counter(), time.process_time()
+import numpy as np
+from lvnav_fusion.estimator.ekf import NavigationEKF
+from lvnav_fusion.estimator.filter_model import FilterModel
+from lvnav_sim.config import load_config
+model = FilterModel.from_config(load_config('sa-on', overrides={'compass.enabled': True}))
+x0 = np.zeros(model.n)
+x0[2] = 10.0
+ekf = NavigationEKF(model, x0)           # (imports scipy.stats for the gate threshold)
+t1, c1 = time.perf_counter(), time.process_time()
+ekf.predict(1e-3, 0.1)
+ekf.update('gps', ekf.x[:2] + 0.5)
+ekf.update('compass', [ekf.x[4] + 0.01])
+t2, c2 = time.perf_counter(), time.process_time()
+json.dump({'total_s': t2 - t0, 'cpu_s': c2 - c0, 'cycle_s': t2 - t1, 'cycle_cpu_s': c2 - c1},
+          sys.stdout)
+"""
+
+
+def _first_cycle(cache_dir: str | None) -> dict[str, float]:
+    """:data:`_FIRST_CYCLE` in a new process (``NUMBA_CACHE_DIR=cache_dir`` if given)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env['NUMBA_CACHE_DIR'] = cache_dir
+    out = subprocess.run([sys.executable, '-c', _FIRST_CYCLE], env=env, check=True,
+                         capture_output=True, text=True, timeout=600).stdout
+    return json.loads(out)
+
+
+def _jit_cost() -> dict[str, dict]:
+    """A fresh process's import + first cycle with the disk cache, and with none."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as empty:
+        cold = _first_cycle(empty)
+    _first_cycle(None)                                 # the tree's cache written if stale
+    warm = _first_cycle(None)
+    return {'ekf_first_cycle_fresh_process': {
+        'value': warm['total_s'], 'unit': 's', 'baseline': cold['total_s'],
+        'ratio': warm['total_s'] / cold['total_s'],
+        'what': f"new process: import, model, first predict + GPS + compass update, numba "
+                f"cache warm (first cycle {warm['cycle_s']:.2f} s, {warm['cpu_s']:.2f} s CPU "
+                f"in all); baseline = empty cache, compiling (first cycle "
+                f"{cold['cycle_s']:.2f} s, {cold['cpu_s']:.2f} s CPU in all)"}}
 
 
 def _offline_hour() -> tuple[float, int]:
@@ -139,16 +201,18 @@ def _numpy_reference_us() -> float:
 def run() -> dict[str, dict]:
     """The benchmarks (see the module docstring)."""
     ref = _numpy_reference_us()
-    ours, fused, all_fused, base = _cycles()
+    (ours, ours_cpu, all_fused, all_fused_cpu, base), fused = _cycles()
     out = {'ekf_cycles': {'value': ours, 'unit': 'cycles/s', 'baseline': base,
                           'ratio': ours / base,
-                          'what': f'predict 0.1 s + gated GPS update ({fused}/20000 fused); '
-                                  'baseline filterpy EKF with the same matrices (aim '
-                                  '50,000/s)'},
+                          'what': f'predict 0.1 s + gated GPS update ({fused}/20000 fused; '
+                                  f'{ours_cpu:,.0f} per CPU s); baseline filterpy EKF with '
+                                  'the same matrices (aim 50,000/s)'},
            'ekf_cycles_all_fused': {'value': all_fused, 'unit': 'cycles/s', 'baseline': base,
                                     'ratio': all_fused / base,
                                     'what': 'the same, the fix h(x) + noise: every update '
-                                            'fused; baseline filterpy'}}
+                                            f'fused ({all_fused_cpu:,.0f} per CPU s); '
+                                            'baseline filterpy'}}
+    out.update(_jit_cost())
     out.update(_montecarlo())
     seconds, n = _offline_hour()
     out['ekf_offline_hour'] = {'value': seconds, 'unit': 's', 'baseline': 3.0,

@@ -11,13 +11,25 @@ import sys
 import numpy as np
 import pytest
 
-from lvnav_fusion.estimator.ekf_kernels import FUSED, GATED, NUMERICAL, gated_update
+from lvnav_fusion.estimator import ekf_kernels
+from lvnav_fusion.estimator.ekf_kernels import FUSED, GATED, NUMERICAL
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_sim.config import load_config
 from lvnav_sim.frames import wrap_angle
 
 _LINEAR = np.zeros(0)
 _NONE = np.zeros(0, np.int64)
+
+
+def gated_update(x, P, H, R, z, h, angular, threshold, consider):
+    """The kernel with its output arrays made here: ``(code, nis, y, S, K, x, P)``, the
+    inputs for ``x``/``P`` unless fused."""
+    n, m = len(x), len(z)
+    out = np.full(m, np.nan), np.full((m, m), np.nan), np.zeros((n, m)), np.empty(n), \
+        np.empty((n, n))
+    code, value = ekf_kernels.gated_update(x, P, H, R, z, h, angular, threshold, consider,
+                                           *out)
+    return (code, value, *out[:3], *(out[3:] if code == FUSED else (x, P)))
 
 
 def _python_propagate(model, x, omega_meas, dt):

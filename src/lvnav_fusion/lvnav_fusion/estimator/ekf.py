@@ -56,6 +56,7 @@ __all__ = ['NavigationEKF', 'residual']
 
 _F8 = np.dtype(np.float64)
 _LINEAR = np.zeros(0)                            # gated_update's h of a linear kind (H x)
+_empty = np.empty
 _REASONS = {FUSED: '', GATED: 'gate'}            # anything else: 'numerical'
 
 
@@ -188,8 +189,9 @@ class NavigationEKF:
         model = self.model
         phi_b, q_b, b_b = model._rotation_basis(dt)
         V, th_mid = model.transition_point(self._pending_x, self._pending_turn / dt, dt)
-        self._P = self.P_prior = covariance_step(self._P, V, th_mid, phi_b, q_b, b_b,
-                                                 self._pending_noise / (dt * dt))
+        P = np.empty_like(self._P)
+        covariance_step(self._P, V, th_mid, phi_b, q_b, b_b, self._pending_noise / (dt * dt), P)
+        self._P = self.P_prior = P
         self.x_prior = self.x.copy()
         self._pending_x = None
         self._pending_dt = self._pending_turn = self._pending_noise = 0.0
@@ -230,8 +232,10 @@ class NavigationEKF:
         if idx is None:
             idx = self._consider[key] = np.array(key, dtype=np.int64)
         threshold = chi2_threshold(self.gate_probability, z.shape[0])
-        code, value, y, S, K, x, P = gated_update(self.x, self._P, H, R, z, h, angular,
-                                                  threshold, idx)
+        n, m = self._I.shape[0], z.shape[0]
+        y, S, K, x, P = _empty(m), _empty((m, m)), _empty((n, m)), _empty(n), _empty((n, n))
+        code, value = gated_update(self.x, self._P, H, R, z, h, angular, threshold, idx,
+                                   y, S, K, x, P)
         ok = code == FUSED
         if ok:
             self.x, self._P, self.y, self.S, self.K = x, P, y, S, K

@@ -120,9 +120,10 @@ def transition_weights(V: float, th_mid: float) -> np.ndarray:
 
 @_compiled
 def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
-                    q_b: np.ndarray, b_b: np.ndarray, noise: float) -> np.ndarray:
-    """``Phi P Phi^T + Q`` over one interval (Eq. 2.10), symmetric (one triangle
-    computed, ``Q``'s symmetric part).
+                    q_b: np.ndarray, b_b: np.ndarray, noise: float, out: np.ndarray) -> None:
+    """``out = Phi P Phi^T + Q`` over one interval (Eq. 2.10), symmetric (one triangle
+    computed, ``Q``'s symmetric part); ``out`` (n, n) the caller's (cheaper than a new
+    array returned).
 
     ``Phi = w[:12] . phi_b``, ``Q = w . q_b`` (+ ``noise B B^T`` with ``B = w[0, 1, 2,
     6, 7, 8] . b_b`` when ``noise`` is not 0: a gyro noise beyond the model's, the ``B Psi
@@ -161,8 +162,7 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
             if f != 0.0:
                 for j in range(n):
                     T[i, j] += f * P[k, j]
-    out = np.empty((n, n))                       # (Phi P) Phi^T + Q, one triangle
-    for i in range(n):
+    for i in range(n):                           # (Phi P) Phi^T + Q, one triangle
         for j in range(i, n):
             s = 0.0
             for k in range(n):
@@ -170,7 +170,6 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
                 if f != 0.0:
                     s += T[i, k] * f
             out[i, j] = out[j, i] = s + 0.5 * (Q[i, j] + Q[j, i])
-    return out
 
 
 @_compiled
@@ -231,21 +230,23 @@ def _nis_and_inverse(y: np.ndarray, S: np.ndarray) -> tuple[float, np.ndarray]:
 @_compiled
 def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
                  z: np.ndarray, h: np.ndarray, angular: bool, threshold: float,
-                 consider: np.ndarray) -> tuple[int, float, np.ndarray, np.ndarray,
-                                                np.ndarray, np.ndarray, np.ndarray]:
-    """One gated measurement update: ``(code, nis, y, S, K, x, P)``.
+                 consider: np.ndarray, y: np.ndarray, S: np.ndarray, K: np.ndarray,
+                 x_new: np.ndarray, P_new: np.ndarray) -> tuple[int, float]:
+    """One gated measurement update: ``(code, nis)``, the arrays written into ``y`` (m,),
+    ``S`` (m, m), ``K`` (n, m), ``x_new`` (n,), ``P_new`` (n, n) (the caller's: a
+    compiled function returning five new arrays costs more than the update itself).
 
     ``y = z - h`` (``h`` = ``h(x)``; an empty ``h`` means a linear kind, ``h = H x``),
     wrapped into [-pi, pi) when ``angular``; ``S = H P H^T + R``; the gate (Section
     3.3.2): fused only if ``nis <= threshold`` and finite (``code`` :data:`GATED`
-    otherwise, and ``K`` is zeros, ``x``, ``P`` the inputs). Fused: ``K = P H^T S^-1``
+    otherwise: ``K``, ``x_new``, ``P_new`` not written). Fused: ``K = P H^T S^-1``
     (Eq. 2.6) with the rows in ``consider`` (int indices) zero (Schmidt-Kalman consider
     states), ``x + K y`` (Eq. 2.8, its heading wrapped), the Joseph form ``(I - K H) P
     (I - K H)^T + K R K^T`` (Eq. 2.29's form of Eq. 2.7), one triangle computed;
-    :data:`NUMERICAL` (``x``, ``P`` the inputs) if the new ``x`` or ``P`` is not finite.
+    :data:`NUMERICAL` if the new ``x`` or ``P`` is not finite (``x_new``, ``P_new`` then
+    hold them: the caller keeps its own).
     """
     n, m = x.shape[0], z.shape[0]
-    y = np.empty(m)
     for r in range(m):
         if h.shape[0] == 0:
             s = 0.0
@@ -264,19 +265,17 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
             if f != 0.0:
                 for i in range(n):
                     PHT[i, r] += P[i, k] * f
-    S = R.copy()                                 # H P H^T + R
-    for r in range(m):
+    for r in range(m):                           # H P H^T + R
         for c in range(m):
-            s = 0.0
+            s = R[r, c]
             for k in range(n):
                 if H[r, k] != 0.0:
                     s += H[r, k] * PHT[k, c]
-            S[r, c] += s
+            S[r, c] = s
     value, Si = _nis_and_inverse(y, S)
     if not (value <= threshold and math.isfinite(value)):
-        return GATED, value, y, S, np.zeros((n, m)), x, P
-    K = np.zeros((n, m))                         # Kalman gain P H^T S^-1
-    for i in range(n):
+        return GATED, value
+    for i in range(n):                           # Kalman gain P H^T S^-1
         for c in range(m):
             s = 0.0
             for r in range(m):
@@ -284,42 +283,49 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
             K[i, c] = s
     for i in consider:
         K[i, :] = 0.0
-    xn = x.copy()
     for i in range(n):
+        s = x[i]
         for r in range(m):
-            xn[i] += K[i, r] * y[r]
-    A = np.zeros((n, n))                         # I - K H
+            s += K[i, r] * y[r]
+        x_new[i] = s
+    # Joseph form (I - K H) P (I - K H)^T + K R K^T, the products distributed over
+    # I - K H (m << n, H sparse): A P = P - K (H P), (A P) A^T = A P - (A P H^T) K^T.
+    HP = np.zeros((m, n))
+    for r in range(m):
+        for k in range(n):
+            f = H[r, k]
+            if f != 0.0:
+                for j in range(n):
+                    HP[r, j] += f * P[k, j]
+    AP = P.copy()
     for i in range(n):
-        A[i, i] = 1.0
         for r in range(m):
             f = K[i, r]
-            for k in range(n):
-                A[i, k] -= f * H[r, k]
+            if f != 0.0:
+                for j in range(n):
+                    AP[i, j] -= f * HP[r, j]
+    APHT = np.zeros((n, m))
+    for r in range(m):
+        for k in range(n):
+            f = H[r, k]
+            if f != 0.0:
+                for i in range(n):
+                    APHT[i, r] += AP[i, k] * f
     KR = np.zeros((n, m))                        # K R, R's symmetric part
     for i in range(n):
         for c in range(m):
             for r in range(m):
                 KR[i, c] += K[i, r] * (0.5 * (R[r, c] + R[c, r]))
-    AP = np.zeros((n, n))
-    for i in range(n):
-        for k in range(n):
-            f = A[i, k]
-            if f != 0.0:
-                for j in range(n):
-                    AP[i, j] += f * P[k, j]
-    Pn = np.empty((n, n))                        # Joseph form, one triangle
-    for i in range(n):
+    for i in range(n):                           # one triangle
         for j in range(i, n):
-            s = 0.0
-            for k in range(n):
-                s += AP[i, k] * A[j, k]
+            s = AP[i, j]
             for r in range(m):
-                s += KR[i, r] * K[j, r]
-            Pn[i, j] = Pn[j, i] = s
-    if not (np.all(np.isfinite(xn)) and np.all(np.isfinite(Pn))):
-        return NUMERICAL, value, y, S, K, x, P
-    xn[_THETA] = _wrap(xn[_THETA])
-    return FUSED, value, y, S, K, xn, Pn
+                s += (KR[i, r] - APHT[i, r]) * K[j, r]
+            P_new[i, j] = P_new[j, i] = s
+    if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):
+        return NUMERICAL, value
+    x_new[_THETA] = _wrap(x_new[_THETA])
+    return FUSED, value
 
 
 def warm() -> None:
@@ -331,6 +337,7 @@ def warm() -> None:
     propagate_mean(x, 0.0, 0.1, 1.0, np.zeros((0, 3)))
     transition_weights(1.0, 0.0)                 # FilterModel.transition_weights' entry
     covariance_step(P, 1.0, 0.0, np.zeros((12, n * n)), np.zeros((18, n * n)),
-                    np.zeros((6, n)), 0.0)
+                    np.zeros((6, n)), 0.0, np.empty((n, n)))
     gated_update(x, P, np.eye(1, n), np.eye(1), np.zeros(1), none, False, math.inf,
-                 np.zeros(0, np.int64))
+                 np.zeros(0, np.int64), np.empty(1), np.empty((1, 1)), np.empty((n, 1)),
+                 np.empty(n), np.empty((n, n)))
