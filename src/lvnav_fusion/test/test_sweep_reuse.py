@@ -49,9 +49,12 @@ def test_chunk_reuses_prefixes_and_filter_passes_and_equals_every_point_run_alon
     rows = evaluate_chunk(tasks_for(spec, points))
     assert [r['index'] for r in rows] == [p.index for p in points]    # the chunk's order
     # the 300-s runs first; each 250-s run is its own gyro's prefix; the second gyro's
-    # filter (a truth-only change) is the first's
+    # filter (a truth-only change) is the first's. The linearized filter is not shared:
+    # the filter model reads gyro.noise_rms_rad_s (the gyro's typed keys), so a point
+    # with another value is another key, and the 250-s nominal is another nominal
     assert fresh_process_memo.counts == {'filter_hits': 1, 'filter_misses': 1,
-                                         'prefix_hits': 2, 'runs': 2}
+                                         'prefix_hits': 2, 'runs': 2,
+                                         'linearize_hits': 0, 'linearize_misses': 4}
     for row, point in zip(rows, points, strict=True):
         assert row['status'] == 'ok', row['error']
         _same(row['budget'], point.overrides)
@@ -67,19 +70,27 @@ def test_a_run_that_differs_before_its_end_is_not_a_prefix():
     _same(got, early)
 
 
-def test_a_filter_change_computes_its_own_filter_pass():
+def test_a_filter_change_computes_its_own_filter_and_linearization():
     memo = PointReuse()
     base = {'gps.outages': [[200.0, 300.0]], 'run.duration_s': 300.0}
     budget_point('sa-on', base, AT, memo)
     tuned = {**base, 'filter.gps_noise_rms_m': 2.0}                   # the filter's R
     got = budget_point('sa-on', tuned, AT, memo)
     assert memo.counts == {'filter_hits': 0, 'filter_misses': 2, 'prefix_hits': 0,
-                           'runs': 2}
+                           'runs': 2, 'linearize_hits': 0, 'linearize_misses': 2}
     _same(got, tuned)
-    truth = {**base, 'gps.noise_rms_m': 2.0}                          # the truth's only
+
+
+def test_a_truth_change_shares_the_filter_pass_and_the_linearized_filter():
+    memo = PointReuse()
+    base = {'gps.outages': [[200.0, 300.0]], 'run.duration_s': 300.0}
+    budget_point('sa-on', base, AT, memo)
+    truth = {**base, 'gps.noise_rms_m': 2.0}          # the truth's GPS noise only
     got = budget_point('sa-on', truth, AT, memo)
-    assert memo.counts['filter_hits'] == 1 and memo.counts['runs'] == 3
+    assert memo.counts == {'filter_hits': 1, 'filter_misses': 1, 'prefix_hits': 0,
+                           'runs': 2, 'linearize_hits': 1, 'linearize_misses': 1}
     _same(got, truth)
+    assert got != budget_point('sa-on', base, AT)    # a different budget all the same
 
 
 def test_a_reused_budget_is_not_changed_by_its_prefix_points():

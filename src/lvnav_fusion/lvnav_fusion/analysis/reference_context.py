@@ -10,7 +10,8 @@ the linearized filter, the reference state index and the measurement rows.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,7 +19,12 @@ import numpy as np
 
 from lvnav_fusion import sensors
 
-__all__ = ['AnalysisRun', 'ReferenceContext']
+__all__ = ['LINEARIZE', 'AnalysisRun', 'ReferenceContext']
+
+#: A stand-in for ``estimator.linearization.linearize(nominal, cfg)`` while it is set (the
+#: sweep's memo of the linearized filter, shared by points with the same nominal and
+#: filter keys: ``lvnav_fusion.sweep.reuse``); None = ``linearize`` itself.
+LINEARIZE: ContextVar[Callable[..., Any] | None] = ContextVar('lvnav_linearize', default=None)
 
 
 @dataclass(frozen=True)

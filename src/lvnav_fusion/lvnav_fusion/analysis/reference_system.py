@@ -57,7 +57,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from lvnav_fusion import sensors
-from lvnav_fusion.analysis.reference_context import AnalysisRun, ReferenceContext
+from lvnav_fusion.analysis.reference_context import LINEARIZE, AnalysisRun, ReferenceContext
 from lvnav_fusion.analysis.sensitivity import AnalysisSystem, ErrorSource, SensitivityProblem, Step
 from lvnav_fusion.errors import LvnavFusionError
 from lvnav_fusion.estimator.filter_model import FilterModel, NominalTrajectory, linearize
@@ -209,7 +209,8 @@ def _context(cfg: Mapping[str, Any], drive: RecordedDrive | None) -> ReferenceCo
     nominal = NominalTrajectory(t=t, speed=speed, heading=heading, yaw_rate=yaw)
     return ReferenceContext(cfg=cfg, T=T, t=t, speed=speed, heading=heading, given=given,
                             duration=duration, outages=run.outages,
-                            lin=linearize(nominal, cfg), model=FilterModel.from_config(cfg),
+                            lin=(LINEARIZE.get() or linearize)(nominal, cfg),
+                            model=FilterModel.from_config(cfg),
                             drive=drive, yaw=yaw)
 
 

@@ -49,7 +49,11 @@ def budget_point(preset: str, overrides: Mapping[str, Any],
     """
     from lvnav_fusion.analysis.budget import compute, snapshot
 
-    budget = compute(preset, dict(overrides), analyse=reuse.analyse if reuse else None)
+    if reuse is None:
+        budget = compute(preset, dict(overrides))
+    else:
+        with reuse.building():
+            budget = compute(preset, dict(overrides), analyse=reuse.analyse)
     return [snapshot(budget, at=t) for t in (at if at else (None,))]
 
 

@@ -16,15 +16,22 @@ change, so a reused piece is the same computation on the same numbers:
   only when the longer run's superposition holds (then the shorter's does too: its mean
   is the longer's, cut).
 
+- **the linearized filter** (``estimator.linearization.linearize``, Eq. 2.49-2.53, 5.3-5.35:
+  the filter's per-step matrices and measurement rows about the nominal): keyed by the
+  nominal trajectory's bytes and the value of every configuration key it read (recorded
+  while it ran: the same values take the same path, reading the same keys), so points
+  that change only the truth share it.
+
 A point whose pieces were not seen is computed as ``lvnav budget`` computes it. Memory is
-bounded (the last few filter passes and budgets).
+bounded (the last few of each).
 """
 
 from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -86,6 +93,49 @@ def _prefix(result: BudgetResult, K: int) -> BudgetResult:
         superposition=result.superposition)
 
 
+_MISSING = object()
+
+
+class _Recorder(Mapping):
+    """A configuration that records every key read through it (and what it held)."""
+
+    def __init__(self, cfg: Mapping[str, Any]) -> None:
+        self._cfg = cfg
+        self.reads: dict[str, Any] = {}
+        self.everything = False
+
+    def __getitem__(self, key: str) -> Any:
+        try:
+            value = self._cfg[key]
+        except KeyError:
+            self.reads[key] = _MISSING
+            raise
+        self.reads[key] = value
+        return value
+
+    def __iter__(self):
+        self.everything = True            # a reader of the whole: keyed by all of it
+        return iter(self._cfg)
+
+    def __len__(self) -> int:
+        self.everything = True
+        return len(self._cfg)
+
+
+def _same_reads(cfg: Mapping[str, Any], reads: Mapping[str, Any] | None) -> bool:
+    """``cfg`` holds what a recorded reader saw (``None``: the whole, compared in full)."""
+    if reads is None:
+        return False
+    return all(cfg.get(k, _MISSING) == v for k, v in reads.items())
+
+
+@dataclass
+class _Linearized:
+    nominal: bytes
+    reads: dict[str, Any] | None
+    lin: Any
+
+
 @dataclass
 class _Stored:
     head: bytes
@@ -101,10 +151,44 @@ class PointReuse:
 
     max_filters: int = 6
     max_results: int = 6
+    max_linearized: int = 4
     counts: dict[str, int] = field(default_factory=lambda: {
-        'filter_hits': 0, 'filter_misses': 0, 'prefix_hits': 0, 'runs': 0})
+        'filter_hits': 0, 'filter_misses': 0, 'prefix_hits': 0, 'runs': 0,
+        'linearize_hits': 0, 'linearize_misses': 0})
     _filters: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _results: list[_Stored] = field(default_factory=list, repr=False)
+    _linearized: list[_Linearized] = field(default_factory=list, repr=False)
+
+    @contextmanager
+    def building(self) -> Iterator[None]:
+        """While active, the land-vehicle build takes its linearized filter from
+        :meth:`linearize` (``analysis.reference_context.LINEARIZE``)."""
+        from lvnav_fusion.analysis.reference_context import LINEARIZE
+
+        token = LINEARIZE.set(self.linearize)
+        try:
+            yield
+        finally:
+            LINEARIZE.reset(token)
+
+    def linearize(self, nominal: Any, cfg: Mapping[str, Any]) -> Any:
+        """``linearize(nominal, cfg)``, or the one of a point with the same nominal and
+        the same values of every key that one read."""
+        from lvnav_fusion.estimator.linearization import linearize
+
+        key = _digest([nominal.t, nominal.speed, nominal.heading, nominal.yaw_rate])
+        for i, seen in enumerate(self._linearized):
+            if seen.nominal == key and _same_reads(cfg, seen.reads):
+                self._linearized.insert(0, self._linearized.pop(i))
+                self.counts['linearize_hits'] += 1
+                return seen.lin
+        self.counts['linearize_misses'] += 1
+        recorder = _Recorder(cfg)
+        lin = linearize(nominal, recorder)
+        reads = None if recorder.everything else recorder.reads
+        self._linearized.insert(0, _Linearized(key, reads, lin))
+        del self._linearized[self.max_linearized:]
+        return lin
 
     def analyse(self, problem: SensitivityProblem) -> BudgetResult:
         """The batched sensitivity analysis of ``problem``, reusing what was seen."""
