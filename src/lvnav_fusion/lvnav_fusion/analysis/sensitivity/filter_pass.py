@@ -61,7 +61,7 @@ def _filter_pass(problem: SensitivityProblem, steps: _Steps, m: int, p: int
     P = np.empty((steps.u_of_k.size + 1, m, m))
     P[0] = problem.P_f0
     kernels.filter_pass(steps.u_of_k, H, R, rows, npk, steps.stack(lambda st: st.Phi_f),
-                        steps.stack(lambda st: st.Q_f), np.asarray(problem.P_f0, float), KK, P)
+                        steps.stack(lambda st: st.Q_f), KK, P)
     return KK, P
 
 

@@ -141,16 +141,16 @@ def _gain(H, pk, HP, R, S, Si, K):
 
 
 @_jit
-def filter_pass(u_of_k, H, R, rows, npk, Phi, Q, P0, KK, P):
+def filter_pass(u_of_k, H, R, rows, npk, Phi, Q, KK, P):
     """The filter over every step (Eq. 2.6-2.10), no substitution: ``KK[k] = [IKH | K]``
-    (the gain in the columns of the measured rows) and ``P[k] = P_f^-`` (``P[0] = P0``).
+    (the gain in the columns of the measured rows) and ``P[k] = P_f^-`` (``P[0]`` given).
 
     Per distinct step ``u``: ``H[u]``, ``R[u]`` of the measured rows (the first ``npk[u]``
     of them; ``rows[u]`` their positions), ``Phi[u]``, ``Q[u]``. Per step: ``K = (H P)^T
     S^-1``, ``P^-_k+1 = Phi P Phi^T - (Phi K)(H P Phi^T) + Q`` (Eq. 2.7 and 2.10 in one),
     ``IKH = I - K H``.
     """
-    m, p = P0.shape[0], H.shape[1]
+    m, p = P.shape[1], H.shape[1]
     T1, T2, T3 = np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
     HP, HPF, FK, K = np.empty((p, m)), np.empty((p, m)), np.empty((m, p)), np.empty((m, p))
     S, Si = np.empty((p, p)), np.empty((p, p))
@@ -391,3 +391,15 @@ def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, 
             for i in range(m):
                 for c in range(m):
                     Pb[b + i, r_src[u, j], b + c] += r_sign[u, j] * FKL[i, j] * FKL[c, j]
+
+
+def warm() -> None:
+    """Compile both kernels (or load them from the disk cache) for the argument types
+    :func:`~lvnav_fusion.analysis.sensitivity.run` passes (numba specializes on dtype,
+    dimensions and layout, not sizes): a 3-step Section 2.3 example runs through them.
+    ``make setup`` can run it once, so that the first processes of a fresh clone (two
+    test workers at once) load the kernels instead of compiling them (~15 s CPU)."""
+    from lvnav_fusion.analysis.budget.compute import gm_example_system
+    from lvnav_fusion.analysis.sensitivity.propagation import run
+
+    run(gm_example_system(duration_s=2.0).problem)
