@@ -12,7 +12,7 @@ from lvnav_fusion.analysis.sensitivity.filter_update import (
     substituted,
 )
 from lvnav_fusion.analysis.sensitivity.problem import SensitivityProblem
-from lvnav_fusion.analysis.sensitivity.structure import _CHUNK, _Steps
+from lvnav_fusion.analysis.sensitivity.structure import _Steps
 
 
 def _inv_small(S: np.ndarray) -> np.ndarray:
@@ -140,20 +140,15 @@ def _updates(steps: _Steps, consts: list, K_c: np.ndarray,
 def _filter_own(steps: _Steps, KK: np.ndarray, Pf: np.ndarray, m: int) -> np.ndarray:
     """The filter's own ``diag(C_f P_f^+ C_f^T)`` (K x s) from ``P_f^-`` and the update:
     ``P_f^+ = IKH P_f^- IKH^T + K R_f K^T`` (Joseph form, Eq. 2.7 for the filter's gain),
-    batched over the steps. A substituting step's ``IKH``, ``K`` give the substituted
-    state's ``H_f x^+ - z`` the same way."""
+    one compiled call (:func:`kernels.filter_own`). A substituting step's ``IKH``, ``K``
+    give the substituted state's ``H_f x^+ - z`` the same way."""
     u = steps.u_of_k
-    Ks = u.size
     R_u = steps.stack(lambda st: st.R_f)
     C_u = steps.stack(lambda st: st.C_f)
-    out = np.empty((Ks, C_u.shape[1]))
+    out = np.empty((u.size, C_u.shape[1]))
+    kernels.filter_own(u, np.ascontiguousarray(KK), np.ascontiguousarray(Pf), C_u, R_u, out)
     sub = np.array([substituted(st, mk) is not None
                     for st, mk in zip(steps.uniq, steps.masks, strict=True)])
-    for a in range(0, Ks, _CHUNK):
-        e = min(Ks, a + _CHUNK)
-        CKK = C_u[u[a:e]] @ KK[a:e]                 # [C IKH | C K]
-        CI, CK = CKK[:, :, :m], CKK[:, :, m:]
-        out[a:e] = ((CI @ Pf[a:e]) * CI).sum(axis=-1) + ((CK @ R_u[u[a:e]]) * CK).sum(axis=-1)
     for k in np.flatnonzero(sub[u]):
         # the substitution replaces state i by H_f[r] x^+ - z_r: P^+ = A P^+ A^T, where
         # the -z_r term (in K) is the filter's assumed-known measurement, not an error

@@ -185,6 +185,32 @@ def filter_pass(u_of_k, H, R, rows, npk, Phi, Q, KK, P):
 
 
 @_jit
+def filter_own(u_of_k, KK, P, C, R, out):
+    """The filter's own ``diag(C_f P_f^+ C_f^T)`` at every step from ``P_f^-`` (``P``) and
+    the update ``KK = [IKH | K]``: ``P_f^+ = IKH P_f^- IKH^T + K R_f K^T`` (Joseph form,
+    Eq. 2.7 for the filter's gain); ``C[u]``, ``R[u]`` per distinct step."""
+    m, s, p = P.shape[1], C.shape[1], R.shape[1]
+    CKK = np.empty((s, m + p))
+    for k in range(u_of_k.size):
+        u = u_of_k[k]
+        Pk, Ru = P[k], R[u]
+        _mul(C[u], s, m, KK[k], 0, CKK, 0)                # [C IKH | C K]
+        for o in range(s):
+            acc = 0.0
+            for j in range(m):
+                t = 0.0
+                for i in range(m):
+                    t += CKK[o, i] * Pk[i, j]
+                acc += t * CKK[o, j]
+            for j in range(p):
+                t = 0.0
+                for i in range(p):
+                    t += CKK[o, m + i] * Ru[i, j]
+                acc += t * CKK[o, m + j]
+            out[k, o] = acc
+
+
+@_jit
 def _gather(Phi_e, F, Gr, idx, Phis, Fs, Grs):
     """Each source's own reference columns of ``Phi_r``, ``F`` and ``G_r`` (``idx``; the
     dummy state n has zero rows and columns)."""
@@ -216,14 +242,16 @@ def _batch_left(Phis, Fs, Y, X, out):
                 o[c] = 0.0
             for j in range(b):
                 a, x = Phis[s, i, j], X[j, s]
-                for c in range(W):
-                    o[c] += a * x[c]
+                if a != 0.0:
+                    for c in range(W):
+                        o[c] += a * x[c]
         for i in range(m):
             o = out[b + i, s]
             for j in range(b):
                 a, x = Fs[s, i, j], X[j, s]
-                for c in range(W):
-                    o[c] += a * x[c]
+                if a != 0.0:
+                    for c in range(W):
+                        o[c] += a * x[c]
 
 
 @_jit
@@ -252,8 +280,9 @@ def _batch_outputs(Grs, CI, X, GP, res):
                 g[c] = -g[c]
             for j in range(b):
                 a, x = Grs[s, o, j], X[j, s]
-                for c in range(W):
-                    g[c] += a * x[c]
+                if a != 0.0:
+                    for c in range(W):
+                        g[c] += a * x[c]
             acc = 0.0
             for j in range(b):
                 acc += g[j] * Grs[s, o, j]
@@ -394,7 +423,7 @@ def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, 
 
 
 def warm() -> None:
-    """Compile both kernels (or load them from the disk cache) for the argument types
+    """Compile the kernels (or load them from the disk cache) for the argument types
     :func:`~lvnav_fusion.analysis.sensitivity.run` passes (numba specializes on dtype,
     dimensions and layout, not sizes): a 3-step Section 2.3 example runs through them.
     ``make setup`` can run it once, so that the first processes of a fresh clone (two
@@ -402,4 +431,4 @@ def warm() -> None:
     from lvnav_fusion.analysis.budget.compute import gm_example_system
     from lvnav_fusion.analysis.sensitivity.propagation import run
 
-    run(gm_example_system(duration_s=2.0).problem)
+    run(gm_example_system(duration_s=2.0).problem)     # filter_pass, filter_own, time_loop

@@ -7,10 +7,6 @@ import numpy as np
 
 from lvnav_fusion.analysis.sensitivity.problem import KINDS, SensitivityProblem, Step
 
-#: Steps per chunk of the propagation: the per-step matrices of a chunk are built with
-#: batched products before its time loop (a few MB per chunk for the land-vehicle system).
-_CHUNK = 256
-
 
 def _live_states(problem: SensitivityProblem) -> np.ndarray:
     """Reference states that can ever be nonzero: excited by a P0 or Q source, or reached
