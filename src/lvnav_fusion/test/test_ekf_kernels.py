@@ -14,6 +14,7 @@ import pytest
 from lvnav_fusion.estimator import ekf_kernels
 from lvnav_fusion.estimator.ekf_kernels import FUSED, GATED, NUMERICAL
 from lvnav_fusion.estimator.filter_model import FilterModel
+from lvnav_fusion.estimator.innovation import nis
 from lvnav_sim.config import load_config
 from lvnav_sim.frames import wrap_angle
 
@@ -115,6 +116,19 @@ def test_a_3d_update_with_consider_states_equals_the_textbook_products():
         assert np.all(K[[5, 8]] == 0.0) and x_new[5] == x[5] and x_new[8] == x[8]
 
 
+@pytest.mark.parametrize('m', [1, 2, 3, 5])
+def test_the_gates_nis_equals_numpys(m):
+    rng = np.random.default_rng(m)
+    for _ in range(20):
+        S, y = _random_covariance(rng, m), rng.normal(0.0, 2.0, m)
+        assert nis(y, S) == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-12)
+
+
+def test_a_nis_of_mismatched_sizes_is_refused():
+    with pytest.raises(ValueError, match='innovation covariance must be 2x2, got shape'):
+        nis(np.ones(2), np.eye(3))
+
+
 @pytest.mark.parametrize('m', [1, 2, 3])
 def test_an_innovation_covariance_not_positive_definite_is_gated_with_infinite_nis(m):
     n = 8
@@ -161,6 +175,7 @@ import numpy as np
 from lvnav_fusion.estimator import ekf_kernels
 from lvnav_fusion.estimator.ekf import NavigationEKF
 from lvnav_fusion.estimator.filter_model import FilterModel
+from lvnav_fusion.estimator.innovation import nis
 from lvnav_sim.config import load_config
 
 model = FilterModel.from_config(load_config('sa-on', overrides={'compass.enabled': True}))

@@ -15,8 +15,8 @@ here each step is one call.
   and an extra gyro-noise term ``c B B^T`` (``B Psi B^T`` of Eq. 2.28, the gyro noise of
   Eq. 5.22) when asked for.
 - :func:`gated_update`: residual (headings wrapped), ``S = H P H^T + R``, the NIS gate of
-  :func:`lvnav_fusion.estimator.innovation.gate` (Section 3.3.2; 1- and 2-D in closed
-  form as :func:`~lvnav_fusion.estimator.innovation.nis`, larger by Cholesky), the gain
+  :func:`lvnav_fusion.estimator.innovation.gate` (Section 3.3.2; its NIS is
+  :func:`nis_and_inverse`: 1- and 2-D in closed form, larger by Cholesky), the gain
   ``K = P H^T S^-1`` (Eq. 2.6), ``x + K y`` (Eq. 2.8) and the covariance in Joseph form
   ``(I - K H) P (I - K H)^T + K R K^T`` (Eq. 2.7 written as Eq. 2.29 is), symmetric, the
   non-finite rollback, the heading wrap.
@@ -37,7 +37,7 @@ import numpy as np
 from lvnav_fusion.estimator.state import State
 
 __all__ = ['FUSED', 'GATED', 'NUMERICAL', 'covariance_step', 'gated_update',
-           'propagate_mean', 'transition_weights']
+           'nis_and_inverse', 'propagate_mean', 'transition_weights']
 
 # Literals, not State lookups: a compiled kernel freezes its globals, and its disk cache
 # is invalidated by this file only (checked against State at import).
@@ -173,9 +173,10 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
 
 
 @_compiled
-def _nis_and_inverse(y: np.ndarray, S: np.ndarray) -> tuple[float, np.ndarray]:
-    """``(y^T S^-1 y, S^-1)``; ``(inf, -)`` when ``S`` is not positive definite. 1- and
-    2-D in closed form (the formulas of ``innovation.nis``), larger by Cholesky."""
+def nis_and_inverse(y: np.ndarray, S: np.ndarray) -> tuple[float, np.ndarray]:
+    """``(y^T S^-1 y, S^-1)``, the normalized innovation squared of the gate (Section
+    3.3.2; ``innovation.nis`` is this); ``(inf, -)`` when ``S`` (m, m) is not positive
+    definite. 1- and 2-D in closed form, larger by Cholesky."""
     m = y.shape[0]
     Si = np.zeros((m, m))
     if m == 1:
@@ -272,7 +273,7 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
                 if H[r, k] != 0.0:
                     s += H[r, k] * PHT[k, c]
             S[r, c] = s
-    value, Si = _nis_and_inverse(y, S)
+    value, Si = nis_and_inverse(y, S)
     if not (value <= threshold and math.isfinite(value)):
         return GATED, value
     for i in range(n):                           # Kalman gain P H^T S^-1
@@ -336,6 +337,7 @@ def warm() -> None:
     x, P, none = np.zeros(n), np.eye(n), np.zeros(0)
     propagate_mean(x, 0.0, 0.1, 1.0, np.zeros((0, 3)))
     transition_weights(1.0, 0.0)                 # FilterModel.transition_weights' entry
+    nis_and_inverse(np.zeros(1), np.eye(1))      # innovation.nis' entry
     covariance_step(P, 1.0, 0.0, np.zeros((12, n * n)), np.zeros((18, n * n)),
                     np.zeros((6, n)), 0.0, np.empty((n, n)))
     gated_update(x, P, np.eye(1, n), np.eye(1), np.zeros(1), none, False, math.inf,

@@ -5,6 +5,8 @@ covariance, the innovation and its covariance, the normalized innovation squared
 and the test ratio ``NIS / threshold``, whether it was fused. The gate is the same for
 all sensors: reject when the NIS exceeds the chi-square quantile of
 ``filter.gate_probability`` for the measurement's dimension (1.0 disables the gate).
+The EKF applies it inside its compiled update (``ekf_kernels.gated_update``), with the
+same NIS (:func:`nis` is the kernel's) and the same threshold (:func:`chi2_threshold`).
 Large compass disturbances and GPS jumps are rejected this way, not by inflating noise.
 """
 
@@ -15,6 +17,8 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
+
+from lvnav_fusion.estimator.ekf_kernels import nis_and_inverse
 
 __all__ = ['Innovation', 'chi2_threshold', 'gate', 'nis']
 
@@ -78,26 +82,14 @@ def _as_vector(innovation: np.ndarray) -> np.ndarray:
 
 def nis(innovation: np.ndarray, S: np.ndarray) -> float:
     """Normalized innovation squared ``y^T S^-1 y`` (``inf`` if ``S`` is not positive
-    definite); 1- and 2-D measurements in closed form on Python floats."""
-    y = _as_vector(innovation)
-    if not (type(S) is np.ndarray and S.ndim == 2 and S.dtype == _F8):
-        S = np.atleast_2d(np.asarray(S, dtype=float))
-    if y.size == 1:
-        s = float(S[0, 0])
-        return float(y[0] * y[0] / s) if s > 0 else float('inf')
-    if y.size == 2:
-        (a, b), (c, d) = S.tolist()
-        det = a * d - b * c
-        if not (a > 0.0 and det > 0.0):
-            return float('inf')
-        y0, y1 = y.tolist()
-        return (d * y0 * y0 - (b + c) * y0 * y1 + a * y1 * y1) / det
-    try:
-        L = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        return float('inf')
-    w = np.linalg.solve(L, y)
-    return float(w @ w)
+    definite): :func:`lvnav_fusion.estimator.ekf_kernels.nis_and_inverse`, the filter's
+    own (1- and 2-D in closed form, larger by Cholesky)."""
+    y = np.ascontiguousarray(_as_vector(innovation))
+    S = np.ascontiguousarray(np.atleast_2d(np.asarray(S, dtype=float)))
+    if S.shape != (y.size, y.size):
+        raise ValueError(f'innovation covariance must be {y.size}x{y.size}, got shape '
+                         f'{S.shape}')
+    return float(nis_and_inverse(y, S)[0])
 
 
 def gate(innovation: np.ndarray, S: np.ndarray, probability: float) -> tuple[float, float, bool]:
