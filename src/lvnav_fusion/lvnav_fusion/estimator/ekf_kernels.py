@@ -248,24 +248,8 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
     hold them: the caller keeps its own).
     """
     n, m = x.shape[0], z.shape[0]
-    for r in range(m):
-        if h.shape[0] == 0:
-            s = 0.0
-            for k in range(n):
-                if H[r, k] != 0.0:
-                    s += H[r, k] * x[k]
-            y[r] = z[r] - s
-        else:
-            y[r] = z[r] - h[r]
-        if angular:
-            y[r] = _wrap(y[r])
-    PHT = np.zeros((n, m))                       # P H^T, skipping H's zeros
-    for r in range(m):
-        for k in range(n):
-            f = H[r, k]
-            if f != 0.0:
-                for i in range(n):
-                    PHT[i, r] += P[i, k] * f
+    _residual(x, H, z, h, angular, y)
+    PHT = _times_HT(P, H)
     for r in range(m):                           # H P H^T + R
         for c in range(m):
             s = R[r, c]
@@ -289,8 +273,51 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
         for r in range(m):
             s += K[i, r] * y[r]
         x_new[i] = s
-    # Joseph form (I - K H) P (I - K H)^T + K R K^T, the products distributed over
-    # I - K H (m << n, H sparse): A P = P - K (H P), (A P) A^T = A P - (A P H^T) K^T.
+    _joseph(P, H, R, K, P_new)
+    if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):
+        return NUMERICAL, value
+    x_new[_THETA] = _wrap(x_new[_THETA])
+    return FUSED, value
+
+
+@_compiled
+def _residual(x: np.ndarray, H: np.ndarray, z: np.ndarray, h: np.ndarray, angular: bool,
+              y: np.ndarray) -> None:
+    """``y = z - h`` (an empty ``h``: ``H x``), wrapped into [-pi, pi) if ``angular``."""
+    for r in range(z.shape[0]):
+        if h.shape[0] == 0:
+            s = 0.0
+            for k in range(x.shape[0]):
+                if H[r, k] != 0.0:
+                    s += H[r, k] * x[k]
+            y[r] = z[r] - s
+        else:
+            y[r] = z[r] - h[r]
+        if angular:
+            y[r] = _wrap(y[r])
+
+
+@_compiled
+def _times_HT(M: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """``M H^T`` (n, m), skipping ``H``'s zeros."""
+    n, m = M.shape[0], H.shape[0]
+    out = np.zeros((n, m))
+    for r in range(m):
+        for k in range(H.shape[1]):
+            f = H[r, k]
+            if f != 0.0:
+                for i in range(n):
+                    out[i, r] += M[i, k] * f
+    return out
+
+
+@_compiled
+def _joseph(P: np.ndarray, H: np.ndarray, R: np.ndarray, K: np.ndarray,
+            out: np.ndarray) -> None:
+    """``out = (I - K H) P (I - K H)^T + K R K^T`` (Eq. 2.29's form of Eq. 2.7), one
+    triangle computed, the products distributed over ``I - K H`` (m << n, H sparse):
+    ``A P = P - K (H P)``, ``(A P) A^T = A P - (A P H^T) K^T``; ``R``'s symmetric part."""
+    n, m = P.shape[0], H.shape[0]
     HP = np.zeros((m, n))
     for r in range(m):
         for k in range(n):
@@ -305,28 +332,18 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
             if f != 0.0:
                 for j in range(n):
                     AP[i, j] -= f * HP[r, j]
-    APHT = np.zeros((n, m))
-    for r in range(m):
-        for k in range(n):
-            f = H[r, k]
-            if f != 0.0:
-                for i in range(n):
-                    APHT[i, r] += AP[i, k] * f
-    KR = np.zeros((n, m))                        # K R, R's symmetric part
+    APHT = _times_HT(AP, H)
+    KR = np.zeros((n, m))
     for i in range(n):
         for c in range(m):
             for r in range(m):
                 KR[i, c] += K[i, r] * (0.5 * (R[r, c] + R[c, r]))
-    for i in range(n):                           # one triangle
+    for i in range(n):
         for j in range(i, n):
             s = AP[i, j]
             for r in range(m):
                 s += (KR[i, r] - APHT[i, r]) * K[j, r]
-            P_new[i, j] = P_new[j, i] = s
-    if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):
-        return NUMERICAL, value
-    x_new[_THETA] = _wrap(x_new[_THETA])
-    return FUSED, value
+            out[i, j] = out[j, i] = s
 
 
 def warm() -> None:
