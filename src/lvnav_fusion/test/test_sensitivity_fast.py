@@ -8,12 +8,14 @@ contribution is right to 1e-9 of the budget it belongs to (a contribution that i
 
 import numpy as np
 import pytest
-from test_sensitivity import _problem, _pulse_phase_problem
+from test_sensitivity import _problem, _pulse_phase_problem, _random_spd
 
 from lvnav_fusion.analysis.budget import build_system
 from lvnav_fusion.analysis.sensitivity import (
+    ErrorSource,
     SensitivityProblem,
     Step,
+    _filter_gain,
     _inv_small,
     _signed_factors,
     run,
@@ -100,3 +102,55 @@ def test_small_inverse_is_the_inverse(p):
     a = rng.normal(size=(p, p))
     S = a @ a.T + 0.5 * np.eye(p)
     np.testing.assert_allclose(_inv_small(S) @ S, np.eye(p), atol=1e-13)
+
+
+@pytest.mark.parametrize('p', [1, 2, 3, 4, 6])
+def test_compiled_small_inverse_is_the_inverse(p):
+    # closed forms up to 3 x 3, Gauss-Jordan with pivoting beyond (a zero leading pivot)
+    from lvnav_fusion.analysis.sensitivity import kernels
+
+    rng = np.random.default_rng(p)
+    a = rng.normal(size=(p, p))
+    S = a @ a.T + 0.5 * np.eye(p)
+    if p > 3:
+        S[0, 0] = 0.0
+    out = np.empty((p, p))
+    kernels._inv_small(S, p, out)
+    np.testing.assert_allclose(out @ S, np.eye(p), atol=1e-12)
+
+
+def _five_rows(seed: int = 2, steps: int = 40) -> SensitivityProblem:
+    """Five measurement rows at once (the compiled filter pass's Gauss-Jordan inverse),
+    four at odd steps; one source per kind and per measurement row."""
+    rng = np.random.default_rng(seed)
+    n, m, p, j, s = 5, 4, 5, 1, 3
+    Phi_r = np.eye(n) + 0.05 * rng.normal(size=(n, n))
+    H_r = rng.normal(size=(p, n))
+    r = rng.uniform(0.1, 0.5, p)
+    base = dict(Phi_r=Phi_r, Q_r=_random_spd(rng, n, 0.05)[None], H_r=H_r,
+                R_r=np.array([np.diag(np.eye(p)[i] * r[i]) for i in range(p)]),
+                C_r=np.eye(n)[:s], Phi_f=Phi_r[:m, :m] + 0.02 * rng.normal(size=(m, m)),
+                Q_f=_random_spd(rng, m, 0.05), H_f=H_r[:, :m] + 0.1 * rng.normal(size=(p, m)),
+                R_f=np.diag(r * 1.5), C_f=np.eye(m)[:s], B=rng.normal(size=(m, j)),
+                Gamma=0.1 * rng.normal(size=(j, n)), Psi=np.array([[[0.01]]]))
+    all_rows, four = Step(**base), Step(**base, measured=np.array([1, 1, 0, 1, 1], bool))
+    sources = ([ErrorSource('P0', 'P0', 'P0'), ErrorSource('Q', 'Q', 'Q')]
+               + [ErrorSource(f'R{i}', 'R', 'R') for i in range(p)]
+               + [ErrorSource('psi', 'Psi', 'Psi')])
+    return SensitivityProblem(
+        sources=sources, P_r0=_random_spd(rng, n, 1.0)[None], P_f0=np.eye(m),
+        steps=[all_rows if k % 2 == 0 else four for k in range(steps)],
+        times=np.arange(steps, dtype=float), output_names=['a', 'b', 'c'])
+
+
+def test_structured_run_equals_the_literal_recursion_with_five_measured_rows():
+    problem = _five_rows()
+    res = run(problem)
+    assert_budget_close(res.contributions, run_naive(problem), res.total)
+    Pf, own = problem.P_f0, []
+    for st in problem.steps:            # the filter's own covariance, Joseph form
+        mask = np.ones(5, bool) if st.measured is None else st.measured
+        _, Pf = _filter_gain(Pf, st.H_f[mask], st.R_f[np.ix_(mask, mask)])
+        own.append(np.diag(st.C_f @ Pf @ st.C_f.T))
+        Pf = st.Phi_f @ Pf @ st.Phi_f.T + st.Q_f
+    np.testing.assert_allclose(res.filter_mean_square, own, rtol=1e-10)

@@ -73,6 +73,8 @@ class ReferenceContext:
     DEG2: float = (180.0 / math.pi) ** 2   # rad^2 -> deg^2 of the angle outputs
     _typed: dict[type, Any] = field(default_factory=dict, repr=False)
     _enabled: dict[str | None, tuple] = field(default_factory=dict, repr=False)
+    _every: dict[float, int] = field(default_factory=dict, repr=False)
+    _outage: list[bool] | None = field(default=None, repr=False)
 
     def typed(self, params: type) -> Any:
         """``params.from_config(cfg)`` (a sensor's typed keys), built once per analysis."""
@@ -100,15 +102,24 @@ class ReferenceContext:
 
     def every(self, rate_hz: float) -> int:
         """Measurement every this many filter steps for a sensor at ``rate_hz``."""
-        T = self.T
-        return max(1, round(1.0 / (rate_hz * T))) if rate_hz * T < 1.0 else 1
+        hit = self._every.get(rate_hz)
+        if hit is None:
+            T = self.T
+            hit = self._every[rate_hz] = (max(1, round(1.0 / (rate_hz * T)))
+                                          if rate_hz * T < 1.0 else 1)
+        return hit
 
     def outage(self, k: int) -> bool:
         """Sample ``k`` inside a GPS outage window ``[start, end)`` (the simulator's
         convention); a window reaching the end of the run also covers its last instant
-        (fixes denied to the end)."""
-        t, end = self.t[k], self.duration
-        return any(a <= t < b or (t == b and b >= end) for a, b in self.outages)
+        (fixes denied to the end). Computed for every sample at once, on first use."""
+        if self._outage is None:
+            t, end = np.asarray(self.t, float), self.duration
+            flags = np.zeros(t.shape, bool)
+            for a, b in self.outages:
+                flags |= ((a <= t) & (t < b)) | ((t == b) & (b >= end))
+            self._outage = flags.tolist()
+        return self._outage[k]
 
     def sim_model(self, name: str, *args: Any) -> Any:
         """The simulator's sensor model ``name`` (``lvnav_sim.sensors``): its error

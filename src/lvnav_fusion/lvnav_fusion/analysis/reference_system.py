@@ -293,12 +293,14 @@ class _RowCache:
     def __init__(self, ctx: ReferenceContext, m: int, keyed: bool) -> None:
         self._ctx, self._m, self._keyed = ctx, m, keyed
         self._seen: dict[tuple, tuple] = {}
+        self._keys = [s.step_key for s in ctx.sensors()]
 
     def rows(self, k: int) -> tuple:
         """``(H_r, H_f, measured, dz, key bytes)`` of sample ``k``."""
         key = None
         if self._keyed:
-            key = tuple(s.step_key(self._ctx, k) for s in self._ctx.sensors())
+            ctx = self._ctx
+            key = tuple([f(ctx, k) for f in self._keys])
             if None in key:
                 key = None
             else:
@@ -361,13 +363,15 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
     built: dict[tuple, Step] = {}
     rows = _RowCache(ctx, m, distinct)
     steps: list[Step] = []
+    headings, speeds, yaws = ctx.heading.tolist(), ctx.speed.tolist(), ctx.yaw.tolist()
+    transition = [int(i) for i in of_step]
     for k in range(K):
-        th, V, yaw = float(ctx.heading[k]), float(ctx.speed[k]), float(ctx.yaw[k])
+        th, V, yaw = headings[k], speeds[k], yaws[k]
         th_mid = th + 0.5 * yaw * T
         kin_key = (round(th_mid, 12), round(V, 12))
         H_r, H_f, measured, dz, row_bytes = rows.rows(k)
         kf = min(k, K - 2)
-        key = (kin_key, th, int(of_step[kf]), eps * yaw, *row_bytes)
+        key = (kin_key, th, transition[kf], eps * yaw, *row_bytes)
         st = built.get(key) if distinct else None
         if st is None:
             if kin_key not in phi_cache:

@@ -42,9 +42,9 @@ def _filter_pass(problem: SensitivityProblem, steps: _Steps, m: int, p: int
     Returns ``KK`` (K x m x (m + p)): the update ``x_hat^+ = IKH x_hat^- + K z`` of each step
     as ``[IKH | K]``, the gain padded to every measurement row (zero columns for rows not
     measured; with a substitution, ``Step.substitute``, folded in), and ``P_f^-`` (K+1 x m x
-    m). Without a substitution, one compiled call (:func:`kernels.filter_pass`: ``K = (H
-    P)^T S^-1``, ``P^-_k+1 = Phi P Phi^T - (Phi K)(H P Phi^T) + Q``, Eq. 2.7 and 2.10 in
-    one); with one, a Python loop over the steps (:func:`_filter_pass_general`).
+    m). Without a substitution, one compiled call (:func:`kernels.filter_pass`: ``K = P H^T
+    S^-1``, ``P^-_k+1 = Phi P Phi^T - (Phi K)(H P Phi^T) + Q``, Eq. 2.7 and 2.10 in one);
+    with one, a Python loop over the steps (:func:`_filter_pass_general`).
     """
     consts = _filter_consts(steps, m)
     if any(isinstance(c, str) for c in consts):
@@ -60,7 +60,9 @@ def _filter_pass(problem: SensitivityProblem, steps: _Steps, m: int, p: int
     KK = np.empty((steps.u_of_k.size, m, m + p))
     P = np.empty((steps.u_of_k.size + 1, m, m))
     P[0] = problem.P_f0
-    kernels.filter_pass(steps.u_of_k, H, R, rows, npk, steps.stack(lambda st: st.Phi_f),
+    Phi = steps.stack(lambda st: st.Phi_f)
+    kernels.filter_pass(steps.u_of_k, H, np.ascontiguousarray(H.transpose(0, 2, 1)), R, rows,
+                        npk, Phi, np.ascontiguousarray(Phi.transpose(0, 2, 1)),
                         steps.stack(lambda st: st.Q_f), KK, P)
     return KK, P
 

@@ -120,54 +120,58 @@ def _gauss_jordan(S, p, out):
 
 
 @_jit
-def _gain(H, pk, HP, R, S, Si, K):
-    """``K = (H P)^T S^-1`` with ``S = H P H^T + R`` (Eq. 2.6, P symmetric), in the first
-    ``pk`` columns of K (the others zero)."""
-    m = HP.shape[1]
-    for a in range(pk):
-        for c in range(pk):
-            acc = 0.0
-            for j in range(m):
-                acc += HP[a, j] * H[c, j]
-            S[a, c] = acc + R[a, c]
-    _inv_small(S, pk, Si)
-    _fill(K, 0.0)
-    for i in range(m):
+def _times_inverse(X, pk, Si, out):
+    """``out[:, :pk] = X[:, :pk] @ Si[:pk, :pk]``, the other columns zero."""
+    _fill(out, 0.0)
+    for i in range(X.shape[0]):
         for c in range(pk):
             acc = 0.0
             for a in range(pk):
-                acc += HP[a, i] * Si[a, c]
-            K[i, c] = acc
+                acc += X[i, a] * Si[a, c]
+            out[i, c] = acc
 
 
 @_jit
-def filter_pass(u_of_k, H, R, rows, npk, Phi, Q, KK, P):
+def filter_pass(u_of_k, H, HT, R, rows, npk, Phi, PhiT, Q, KK, P):
     """The filter over every step (Eq. 2.6-2.10), no substitution: ``KK[k] = [IKH | K]``
     (the gain in the columns of the measured rows) and ``P[k] = P_f^-`` (``P[0]`` given).
 
-    Per distinct step ``u``: ``H[u]``, ``R[u]`` of the measured rows (the first ``npk[u]``
-    of them; ``rows[u]`` their positions), ``Phi[u]``, ``Q[u]``. Per step: ``K = (H P)^T
-    S^-1``, ``P^-_k+1 = Phi P Phi^T - (Phi K)(H P Phi^T) + Q`` (Eq. 2.7 and 2.10 in one),
-    ``IKH = I - K H``.
+    Per distinct step ``u``: ``H[u]`` (and ``HT[u] = H[u]^T``), ``R[u]`` of the measured
+    rows (the first ``npk[u]`` of them; ``rows[u]`` their positions), ``Phi[u]`` (and its
+    transpose), ``Q[u]``. The products of the numpy version, associated as it does (``M =
+    (J P) J^T``, ``J = [H; I; Phi]``, P not exactly symmetric): ``K = (P H^T) S^-1``, ``Phi
+    K = ((Phi P) H^T) S^-1``, ``P^-_k+1 = (Phi P) Phi^T - (Phi K)((H P) Phi^T) + Q`` (Eq. 2.7
+    and 2.10 in one; written with ``(H P)^T`` for ``P H^T`` it is unstable in P's
+    antisymmetric rounding, which then grows by ``I + H^T S^-1 H P`` a step), ``IKH = I -
+    K H``.
     """
     m, p = P.shape[1], H.shape[1]
-    T1, T2, T3 = np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
-    HP, HPF, FK, K = np.empty((p, m)), np.empty((p, m)), np.empty((m, p)), np.empty((m, p))
+    T1, T3 = np.empty((m, m)), np.empty((m, m))
+    HP, HPF = np.empty((p, m)), np.empty((p, m))
+    PH, T1H, K, FK = np.empty((m, p)), np.empty((m, p)), np.empty((m, p)), np.empty((m, p))
     S, Si = np.empty((p, p)), np.empty((p, p))
     for k in range(u_of_k.size):
         u = u_of_k[k]
         pk, Fi, Pk, KKk, Hu = npk[u], Phi[u], P[k], KK[k], H[u]
-        _mul(Fi, m, m, Pk, 0, T1, 0)
-        _transpose(T1, m, T2)
-        _mul(Fi, m, m, T2, 0, T3, 0)                       # Phi P Phi^T
+        _mul(Fi, m, m, Pk, 0, T1, 0)                       # Phi P
+        _mul(T1, m, m, PhiT[u], 0, T3, 0)                  # (Phi P) Phi^T
         _fill(KKk, 0.0)
         for i in range(m):
             KKk[i, i] = 1.0
         if pk > 0:
-            _mul(Hu, pk, m, Pk, 0, HP, 0)
-            _gain(Hu, pk, HP, R[u], S, Si, K)
-            _mul(Fi, m, m, K, 0, FK, 0)
-            _mul(Hu, pk, m, T2, 0, HPF, 0)                 # H P Phi^T = H (Phi P)^T
+            _mul(Hu, pk, m, Pk, 0, HP, 0)                  # H P
+            for a in range(pk):
+                for c in range(pk):
+                    acc = 0.0
+                    for j in range(m):
+                        acc += HP[a, j] * Hu[c, j]
+                    S[a, c] = acc + R[u, a, c]             # H P H^T + R
+            _inv_small(S, pk, Si)
+            _mul(Pk, m, m, HT[u], 0, PH, 0)                # P H^T
+            _times_inverse(PH, pk, Si, K)
+            _mul(T1, m, m, HT[u], 0, T1H, 0)               # (Phi P) H^T
+            _times_inverse(T1H, pk, Si, FK)
+            _mul(HP, pk, m, PhiT[u], 0, HPF, 0)            # (H P) Phi^T
             for i in range(m):
                 for c in range(pk):
                     f = FK[i, c]
