@@ -16,6 +16,7 @@ numpy only; arguments may be scalars or arrays (broadcast).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -148,8 +149,8 @@ def enu_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike, h_m: ArrayLike,
 
     Exact: ``R (ecef(p) - ecef(datum))`` with ``R`` the ECEF->ENU rotation at the datum.
     """
-    d = ecef_from_geodetic(lat_deg, lon_deg, h_m) - ecef_from_geodetic(lat0_deg, lon0_deg, h0_m)
-    return d @ _enu_rotation(lat0_deg, lon0_deg).T
+    ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
+    return (ecef_from_geodetic(lat_deg, lon_deg, h_m) - ecef0) @ rot.T
 
 
 def geodetic_from_enu(east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike,
@@ -159,5 +160,21 @@ def geodetic_from_enu(east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike,
     enu = np.stack(np.broadcast_arrays(np.asarray(east_m, dtype=float),
                                        np.asarray(north_m, dtype=float),
                                        np.asarray(up_m, dtype=float)), axis=-1)
-    ecef = enu @ _enu_rotation(lat0_deg, lon0_deg) + ecef_from_geodetic(lat0_deg, lon0_deg, h0_m)
-    return geodetic_from_ecef(ecef)
+    ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
+    return geodetic_from_ecef(enu @ rot + ecef0)
+
+
+def _datum(lat0_deg: float, lon0_deg: float, h0_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The datum's ECEF position and ENU rotation (cached for scalar datums: a node
+    converts every fix at one datum; the same arrays, so the same results bit for bit)."""
+    if np.ndim(lat0_deg) == np.ndim(lon0_deg) == np.ndim(h0_m) == 0:
+        return _datum_cached(float(lat0_deg), float(lon0_deg), float(h0_m))
+    return ecef_from_geodetic(lat0_deg, lon0_deg, h0_m), _enu_rotation(lat0_deg, lon0_deg)
+
+
+@lru_cache(maxsize=16)
+def _datum_cached(lat0_deg: float, lon0_deg: float, h0_m: float) -> tuple[np.ndarray, np.ndarray]:
+    ecef0, rot = ecef_from_geodetic(lat0_deg, lon0_deg, h0_m), _enu_rotation(lat0_deg, lon0_deg)
+    ecef0.setflags(write=False)
+    rot.setflags(write=False)
+    return ecef0, rot

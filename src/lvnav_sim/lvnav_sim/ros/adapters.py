@@ -23,6 +23,7 @@ Conventions (REP-103/105, docs/contracts.md):
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -382,11 +383,15 @@ def covariance_problem(cov) -> str | None:
     """Why a message's covariance (a square matrix) is unusable, or ``None``: one of the
     keys of :data:`COVARIANCE_PROBLEMS` (tested in that order; symmetry to 1e-9 relative,
     1e-12 absolute, so a filter's rounding passes)."""
-    cov = np.asarray(cov, dtype=float)
-    if not np.all(np.isfinite(cov)):
+    rows = np.asarray(cov, dtype=float).tolist()     # plain floats: ~3 us; numpy's
+    if not all(math.isfinite(v) for row in rows for v in row):   # allclose took ~150 us
         return 'covariance_not_finite'
-    if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-12):
-        return 'covariance_asymmetric'
-    if np.any(np.diag(cov) < 0.0):
+    n = len(rows)
+    for i in range(n):               # np.allclose(cov, cov.T): |a - b| <= atol + rtol |b|
+        for j in range(n):
+            a, b = rows[i][j], rows[j][i]
+            if not abs(a - b) <= 1e-12 + 1e-9 * abs(b):
+                return 'covariance_asymmetric'
+    if any(rows[i][i] < 0.0 for i in range(n)):
         return 'covariance_negative_variance'
     return None
