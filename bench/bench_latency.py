@@ -29,6 +29,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 
@@ -116,6 +117,9 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
                           30.0, spin=spin):
             SKIPPED.append(f"{'relay' if relay else 'ekf_node'} did not subscribe within 30 s")
             return None
+        gc.collect()        # the probe's own collector off while it measures: a full
+        gc.freeze()         # pass of this process takes ~100 ms, and the sample in
+        gc.disable()        # flight (of the relay or of ekf_node) would carry it
         start = time.monotonic()
         k = 0
         while time.monotonic() - start < duration_s:
@@ -154,6 +158,8 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
         while time.monotonic() < end:
             spin()
     finally:
+        gc.enable()
+        gc.unfreeze()
         stop(proc)
         ex.shutdown()
         node.destroy_node()

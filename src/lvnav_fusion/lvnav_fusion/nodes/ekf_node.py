@@ -23,7 +23,8 @@ at their header stamps; after every input the estimate is published:
   ``flags`` (the reasons rejected since the last one), last innovation test ratio,
   filter health (``replayed``: filter steps redone for late records), callback latency
   (p50/p99 over the last 1000 inputs, from entering the callback to the odometry
-  published).
+  published), ``gc_collections`` (Python's, by generation). While estimates flow it is
+  sent right after the next one (the idle time before the next input, not inside it).
 
 Mounts from ``/tf_static`` (``tf2_msgs/TFMessage``, reliable, transient local, as tf2's
 static broadcaster publishes): an Imu input whose message's ``header.frame_id`` is below
@@ -59,7 +60,10 @@ What is still late goes to the filter's own reorder window (``filter.reorder_win
 An input with ``fusion.<input>.max_lag_s`` (the map-matched pose, computed from this
 node's own output) waits in the merge but holds nothing back, and is fused at its stamp
 up to that long late (the core rewinds and replays).
-The node spins rclpy's ``EventsExecutor`` where rclpy has it (``node_runner.run_node``).
+The node spins rclpy's ``EventsExecutor`` where rclpy has it (``node_runner.run_node``),
+loads the compiled filter kernels before it subscribes, publishes the odometry first,
+and runs Python's garbage collection after an estimate is out, not inside a callback
+(``ros.pacing``).
 
 Parameters: every configuration key by its dotted name, ``preset``, ``config_file``
 (as ``sim_node``), ``input_reliability`` (``reliable`` | ``best_effort``, default
@@ -77,7 +81,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import deque
 from typing import Any
 
 import numpy as np
@@ -92,16 +95,16 @@ from lvnav_fusion.ros.adapters import (
     ODOMETRY_TOPIC,
     SENSOR_ERRORS_TOPIC,
     deserialize,
-    diagnostics_message,
     odometry_cdr,
-    sensor_errors_message,
-    serialize,
+    sensor_errors_cdr,
     to_measurement,
     warm_up,
 )
-from lvnav_fusion.ros.input_merge import InputMerge
+from lvnav_fusion.ros.input_merge import NODE_RANGES, InputMerge, node_parameter
 from lvnav_fusion.ros.inputs import topic_inputs
 from lvnav_fusion.ros.mounting import TF_STATIC_INPUT, TfStaticMounts, transforms_of
+from lvnav_fusion.ros.node_diagnostics import NodeDiagnostics
+from lvnav_fusion.ros.pacing import IdleGc, warm_up_filter
 from lvnav_fusion.ros.tf import (
     FIX_TOPIC,
     TF_STATIC_TOPIC,
@@ -118,27 +121,9 @@ from lvnav_sim.config import ConfigError
 from lvnav_sim.ros.node_params import config_from_parameters, parameter_values
 from lvnav_sim.ros.node_runner import run_node
 
-__all__ = ['EkfNode', 'main']
+__all__ = ['NODE_RANGES', 'EkfNode', 'main']
 
 _KIND_OF = {name: spec.kind for name, spec in sensors.INPUTS.items()}  # input -> kind
-_NODE_ONLY = ('input_reliability', 'input_merge_max_wait_s', 'input_flush_idle_s',
-              'use_tf_static')
-# node parameters (s): default and allowed range, checked at start (ConfigError: exit 2)
-NODE_RANGES = {'input_merge_max_wait_s': (2.0, 0.01, 3600.0),
-               'input_flush_idle_s': (0.5, 0.01, 60.0)}
-
-
-def node_parameter(overrides: dict[str, Any], name: str) -> float:
-    """Pop the node parameter ``name`` (seconds) from ``overrides``; ConfigError naming it
-    and its range when it is out of range."""
-    default, low, high = NODE_RANGES[name]
-    value = overrides.pop(name, default)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f'{name}: expected a number of seconds, got {value!r}')
-    value = float(value)
-    if not low <= value <= high:          # NaN fails too
-        raise ConfigError(f'{name}: {value!r} is out of range; must be in [{low:g}, {high:g}] s')
-    return value
 
 
 def _msg_class(msgtype: str) -> Any:
@@ -150,7 +135,9 @@ def _msg_class(msgtype: str) -> Any:
 class EkfNode(Node):
     """Subscribes to the configured inputs, publishes the estimate (module docstring)."""
 
-    def __init__(self) -> None:
+    def __init__(self, pace_gc: bool = False) -> None:
+        """``pace_gc``: Python's garbage collection between messages from the end of
+        the set-up on (``ros.pacing.IdleGc``; process-wide, so ``main`` asks for it)."""
         super().__init__('ekf_node', allow_undeclared_parameters=True,
                          automatically_declare_parameters_from_overrides=True)
         overrides = parameter_values(self)
@@ -166,11 +153,13 @@ class EkfNode(Node):
                               'best_effort')
         self.cfg, _ = config_from_parameters(overrides)
         self.core = FusionCore(self.cfg, keep_innovations=False)
-        self.counts_before: dict[str, dict[str, int]] = {}   # at the last /diagnostics
         self.datum: tuple[float, float, float] | None = None
         self.rejections: dict[tuple[str, str], int] = {}
-        self.latency_s: deque[float] = deque(maxlen=1000)
+        self.diagnostics = NodeDiagnostics()
         self.resets_seen = 0
+        self.published = 0                      # estimates published
+        self.idle_gc = IdleGc()
+        self._clock = self.get_clock()
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
                                       else ReliabilityPolicy.BEST_EFFORT),
@@ -196,11 +185,16 @@ class EkfNode(Node):
                 tf_static_qos()))
         inputs = topic_inputs(self.cfg)
         warm_up([msgtype for msgtype, _ in inputs.values()])
+        warm_up_filter(self.core.model)
+        if pace_gc:      # before subscribing: its full collection would queue inputs
+            self.idle_gc.start()
         for topic, (msgtype, names) in inputs.items():
             self.subs.append(self.create_subscription(
                 _msg_class(msgtype), topic, self._callback(names, msgtype), qos, raw=True))
             self.get_logger().info(f'input {", ".join(names)}: {topic} ({msgtype})')
-        self.timer = self.create_timer(1.0, self._publish_diagnostics)
+        self.diagnostics_due = False       # the timer fired while estimates flow
+        self.last_publish_wall_s = -math.inf
+        self.timer = self.create_timer(1.0, self._diagnostics_timer)
         self.flush_timer = self.create_timer(0.1, self._flush_if_idle)
 
     # -- inputs ---------------------------------------------------------------------------
@@ -210,11 +204,17 @@ class EkfNode(Node):
         return handle
 
     def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """The node clock (s): sim time when active, else the system time rcl's ROS
+        clock reads (``time.time_ns``, without building an rclpy ``Time``: ~9 us)."""
+        if self._clock.ros_time_is_active:
+            return self._clock.now().nanoseconds * 1e-9
+        return time.time_ns() * 1e-9
 
     def _handle(self, names: tuple[str, ...], msgtype: str, data: bytes) -> None:
-        """One message of a topic, for each input it feeds."""
+        """One message of a topic, for each input it feeds; then the garbage
+        collection that is due (``IdleGc``: after the estimate is out)."""
         start = time.perf_counter()
+        published = self.published
         self.merge.heard(time.monotonic())
         try:
             msg = deserialize(data, msgtype)
@@ -222,9 +222,14 @@ class EkfNode(Node):
             for kind in names:
                 name = _KIND_OF.get(kind, kind)
                 self._count_rejection(name, 'undecodable', f'{name}: {exc}')
-            return
-        for kind in names:
-            self._handle_input(kind, msg, start)
+        else:
+            for kind in names:
+                self._handle_input(kind, msg, start)
+        if self.published != published:
+            self.last_publish_wall_s = time.monotonic()
+            if self.diagnostics_due:
+                self._publish_diagnostics()
+        self.idle_gc.after_message(self.published != published)
 
     def _handle_input(self, kind: str, msg: Any, start: float) -> None:
         name = _KIND_OF.get(kind, kind)
@@ -326,9 +331,10 @@ class EkfNode(Node):
         absolute = has_absolute_position(est)
         if self.tf_pub is not None:
             self.tf_pub.publish(frames.tf_cdr(map_base, odom_base, t_ns, absolute))
-        self.latency_s.append(time.perf_counter() - arrival)
+        self.diagnostics.latency(time.perf_counter() - arrival)
+        self.published += 1
         if update:          # the error estimates and the fused fix change at updates
-            self.errors_pub.publish(serialize(sensor_errors_message(est, t_ns)))
+            self.errors_pub.publish(sensor_errors_cdr(est, t_ns))
             if self.fix_pub is not None and absolute:
                 self.fix_pub.publish(frames.fix_cdr(est, datum_of(self.cfg, self.datum), t_ns))
 
@@ -351,31 +357,23 @@ class EkfNode(Node):
             self.get_logger().warning(f'rejected ({n} so far): {text}')
 
     # -- diagnostics ------------------------------------------------------------------------
+    def _diagnostics_timer(self) -> None:
+        """Publish now, or (estimates flowing, nothing due yet) after the next one."""
+        if self.diagnostics_due or time.monotonic() - self.last_publish_wall_s > 0.25:
+            self._publish_diagnostics()
+        else:
+            self.diagnostics_due = True
+
     def _publish_diagnostics(self) -> None:
-        extra: dict[str, Any] = {}
-        if self.latency_s:
-            lat = np.array(self.latency_s) * 1e3
-            extra['latency_p50_ms'] = float(np.percentile(lat, 50))
-            extra['latency_p99_ms'] = float(np.percentile(lat, 99))
-        extra['replayed'] = self.core.replayed     # filter steps redone for late records
+        self.diagnostics_due = False
+        extra = {'gc_collections': ','.join(map(str, self.idle_gc.collections))}
         t_ns = max(self.get_clock().now().nanoseconds, 0)
-        summary = self.core.summary()
-        for kind, counts in self.core.counts.items():     # PX4-style: conditions seen now
-            before = self.counts_before.get(kind, {})
-            summary[kind]['flags'] = ','.join(
-                key[len('rejected_'):] for key, n in counts.items()
-                if key.startswith('rejected_') and n > before.get(key, 0))
-        self.counts_before = {k: dict(v) for k, v in self.core.counts.items()}
-        if not self.core.initialized:      # what start-up waits for
-            extra['waiting_for'] = self.core.waiting_for()
-        msg = diagnostics_message(summary, t_ns, self.core.initialized,
-                                  self.core.estimate(), extra)
-        self.diag_pub.publish(serialize(msg))
+        self.diag_pub.publish(self.diagnostics.cdr(self.core, t_ns, extra))
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the node; exit status 0 on SIGINT/SIGTERM, 2 on a bad configuration."""
-    return run_node(EkfNode, 'ekf_node', args, config_errors=(ConfigError,),
+    return run_node(lambda: EkfNode(pace_gc=True), 'ekf_node', args, config_errors=(ConfigError,),
                     events_executor=True)
 
 

@@ -25,6 +25,7 @@ filter health (``initialized``, ``resets``, ``max_sigma_position_m``).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
@@ -33,16 +34,19 @@ import numpy as np
 
 from lvnav_fusion.estimator.records import Estimate
 from lvnav_fusion.estimator.state import State
+from lvnav_fusion.ros.cdr import Status, diagnostic_array_cdr
 from lvnav_fusion.ros.inputs import MAP_FRAME, input_topics, stamp_ns, to_measurement
 from lvnav_sim.frames import quaternion_from_heading
 
 __all__ = [
     'ODOMETRY_TOPIC',
     'SENSOR_ERRORS_TOPIC',
+    'diagnostics_cdr',
     'diagnostics_message',
     'input_topics',
     'odometry_cdr',
     'odometry_message',
+    'sensor_errors_cdr',
     'sensor_errors_message',
     'serialize',
     'stamp_ns',
@@ -148,25 +152,38 @@ def _odom_head(frame_id: str, child_frame_id: str) -> bytes:
     return head + b'\x00' * (-(len(head) - 4) % 8)
 
 
+_ODOM_VALUES = struct.Struct('<85d')
+_STAMP = struct.Struct('<iI')
+_BIG = 1.0e6          # the variance of what the planar filter does not estimate
+
+
+@lru_cache(maxsize=8)
+def _odometry_indices(names: tuple[str, ...]) -> tuple[int, ...]:
+    return tuple(names.index(n) for n in ('px', 'py', 'V', 'theta', 'gyro_bias'))
+
+
 def odometry_cdr(est: Estimate, t_ns: int | None = None, frame_id: str = MAP_FRAME,
                  child_frame_id: str = 'base_link') -> bytes:
     """CDR bytes of :func:`odometry_message` (what the node publishes), encoded directly
-    (a few microseconds instead of ~100 through message objects)."""
+    from plain floats, the values of :func:`_odometry_values` (~5 us instead of ~100
+    through message objects)."""
     t_ns = round(est.stamp * 1e9) if t_ns is None else t_ns
-    pose_cov, twist_cov, (qx, qy, qz, qw), rate = _odometry_values(est)
-    names = est.names
-    vals = np.empty(85)
-    vals[0] = est.x[names.index('px')]
-    vals[1] = est.x[names.index('py')]
-    vals[2] = 0.0
-    vals[3:7] = (qx, qy, qz, qw)
-    vals[7:43] = pose_cov.reshape(36)
-    vals[43:49] = (est.x[names.index('V')], 0.0, 0.0, 0.0, 0.0, -rate)
-    vals[49:85] = twist_cov.reshape(36)
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    ix, iy, iv, ith, ib = _odometry_indices(est.names)
+    x, P = est.x, est.P
+    pxx, pxy, pyx, pyy = P.item(ix, ix), P.item(ix, iy), P.item(iy, ix), P.item(iy, iy)
+    pxt, pyt, ptt = -P.item(ix, ith), -P.item(iy, ith), P.item(ith, ith)   # d yaw = -d theta
+    qx, qy, qz, qw = quaternion_from_heading(x.item(ith))
+    rate = est.omega - x.item(ib)
+    z, big = 0.0, _BIG
     head = bytearray(_odom_head(frame_id, child_frame_id))
-    head[4:12] = sec.to_bytes(4, 'little', signed=True) + nsec.to_bytes(4, 'little')
-    return bytes(head) + vals.astype('<f8').tobytes()
+    _STAMP.pack_into(head, 4, *divmod(int(t_ns), 1_000_000_000))
+    return bytes(head) + _ODOM_VALUES.pack(
+        x.item(ix), x.item(iy), z, qx, qy, qz, qw,
+        pxx, pxy, z, z, z, pxt,  pyx, pyy, z, z, z, pyt,  z, z, big, z, z, z,
+        z, z, z, big, z, z,  z, z, z, z, big, z,  pxt, pyt, z, z, z, ptt,
+        x.item(iv), z, z, z, z, -rate,
+        P.item(iv, iv), z, z, z, z, z,  z, big, z, z, z, z,  z, z, big, z, z, z,
+        z, z, z, big, z, z,  z, z, z, z, big, z,  z, z, z, z, z, P.item(ib, ib))
 
 
 _ERROR_KEYS = {
@@ -196,12 +213,18 @@ def sensor_error_values(est: Estimate) -> dict[str, float]:
     return out
 
 
-def _status(name: str, level: int, message: str, values: Mapping[str, Any]) -> Any:
+def _status(name: str, level: int, message: str, values: Mapping[str, Any]) -> Status:
+    return (level, name, message, 'lvnav', [(str(k), _fmt(v)) for k, v in values.items()])
+
+
+def _array_message(t_ns: int, statuses: list[Status]) -> Any:
+    """The rosbags ``DiagnosticArray`` of plain statuses (what bags store)."""
     T = _types()
-    kv = [T['diagnostic_msgs/msg/KeyValue'](key=str(k), value=_fmt(v))
-          for k, v in values.items()]
-    return T['diagnostic_msgs/msg/DiagnosticStatus'](level=level, name=name, message=message,
-                                                     hardware_id='lvnav', values=kv)
+    KV, DS = T['diagnostic_msgs/msg/KeyValue'], T['diagnostic_msgs/msg/DiagnosticStatus']
+    return T['diagnostic_msgs/msg/DiagnosticArray'](header=_header(t_ns, ''), status=[
+        DS(level=level, name=name, message=message, hardware_id=hw,
+           values=[KV(key=k, value=v) for k, v in values])
+        for level, name, message, hw, values in statuses])
 
 
 def _fmt(v: Any) -> str:
@@ -212,17 +235,36 @@ def _fmt(v: Any) -> str:
 
 def sensor_errors_message(est: Estimate, t_ns: int | None = None) -> Any:
     """``/lvnav/fusion/sensor_errors``: the estimated error states (module docstring)."""
-    T = _types()
     t_ns = round(est.stamp * 1e9) if t_ns is None else t_ns
-    status = _status('ekf_node: sensor errors', 0, 'estimated', sensor_error_values(est))
-    return T['diagnostic_msgs/msg/DiagnosticArray'](header=_header(t_ns, ''), status=[status])
+    return _array_message(t_ns, _sensor_errors_statuses(est))
+
+
+def sensor_errors_cdr(est: Estimate, t_ns: int) -> bytes:
+    """CDR bytes of :func:`sensor_errors_message` (what the node publishes), encoded
+    directly (~10 us; ~60 through rosbags)."""
+    return diagnostic_array_cdr(t_ns, '', _sensor_errors_statuses(est))
+
+
+def _sensor_errors_statuses(est: Estimate) -> list[Status]:
+    return [_status('ekf_node: sensor errors', 0, 'estimated', sensor_error_values(est))]
 
 
 def diagnostics_message(summary: Mapping[str, Any], t_ns: int, initialized: bool,
                         est: Estimate | None, extra: Mapping[str, Any] | None = None) -> Any:
     """``/diagnostics``: one status per input kind (counts, last test ratio) and one for
     the filter's health."""
-    T = _types()
+    return _array_message(t_ns, diagnostics_statuses(summary, initialized, est, extra))
+
+
+def diagnostics_cdr(summary: Mapping[str, Any], t_ns: int, initialized: bool,
+                    est: Estimate | None, extra: Mapping[str, Any] | None = None) -> bytes:
+    """CDR bytes of :func:`diagnostics_message`, encoded directly."""
+    return diagnostic_array_cdr(t_ns, '', diagnostics_statuses(summary, initialized, est, extra))
+
+
+def diagnostics_statuses(summary: Mapping[str, Any], initialized: bool, est: Estimate | None,
+                         extra: Mapping[str, Any] | None = None) -> list[Status]:
+    """The statuses of :func:`diagnostics_message`."""
     statuses = []
     for kind, counts in sorted(summary.items()):
         if not isinstance(counts, Mapping):
@@ -244,4 +286,4 @@ def diagnostics_message(summary: Mapping[str, Any], t_ns: int, initialized: bool
                             'running' if initialized else
                             f"waiting for {health.get('waiting_for', 'a fix and a heading')}",
                             health))
-    return T['diagnostic_msgs/msg/DiagnosticArray'](header=_header(t_ns, ''), status=statuses)
+    return statuses

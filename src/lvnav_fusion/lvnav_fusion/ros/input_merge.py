@@ -24,9 +24,28 @@ import math
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ['NEXT_STAMP_FRACTION', 'InputMerge']
+from lvnav_sim.config import ConfigError
+
+__all__ = ['NEXT_STAMP_FRACTION', 'NODE_RANGES', 'InputMerge', 'node_parameter']
 
 NEXT_STAMP_FRACTION = 0.98  # of a kind's period: when its next stamp can come at the earliest
+# ekf_node's merge parameters (s): default and allowed range, checked at start
+# (ConfigError: exit 2)
+NODE_RANGES = {'input_merge_max_wait_s': (2.0, 0.01, 3600.0),
+               'input_flush_idle_s': (0.5, 0.01, 60.0)}
+
+
+def node_parameter(overrides: dict[str, Any], name: str) -> float:
+    """Pop the node parameter ``name`` (seconds) from ``overrides``; ConfigError naming it
+    and its range when it is out of range."""
+    default, low, high = NODE_RANGES[name]
+    value = overrides.pop(name, default)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f'{name}: expected a number of seconds, got {value!r}')
+    value = float(value)
+    if not low <= value <= high:          # NaN fails too
+        raise ConfigError(f'{name}: {value!r} is out of range; must be in [{low:g}, {high:g}] s')
+    return value
 
 
 class InputMerge:

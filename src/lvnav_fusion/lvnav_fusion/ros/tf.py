@@ -36,10 +36,12 @@ import math
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Any
 
 from lvnav_fusion.estimator.fusion import Estimate
 from lvnav_fusion.estimator.odom_frame import OdomFrame, Pose2, map_to_odom
+from lvnav_fusion.ros.cdr import CdrWriter
 from lvnav_sim.config import ConfigError
 from lvnav_sim.frames import geodetic_from_enu, heading_to_yaw, yaw_to_heading
 
@@ -177,40 +179,40 @@ class FusionFrames:
         return navsat_fix_cdr(est, datum, t_ns, self.settings.base_link_frame)
 
 
-# -- CDR (XCDR1, little endian; alignment counted from after the 4-byte encapsulation) ----
-class _Cdr:
-    def __init__(self) -> None:
-        self.buf = bytearray(b'\x00\x01\x00\x00')
+_STAMP = struct.Struct('<iI')
+_POSE = struct.Struct('<7d')
 
-    def align(self, n: int) -> None:
-        self.buf.extend(b'\x00' * (-(len(self.buf) - 4) % n))
 
-    def pack(self, fmt: str, *values: Any) -> None:
-        self.align(struct.calcsize(fmt[-1]))     # one element type per call
-        self.buf.extend(struct.pack('<' + fmt, *values))
-
-    def string(self, text: str) -> None:
-        data = text.encode() + b'\x00'
-        self.pack('I', len(data))
-        self.buf.extend(data)
-
-    def header(self, t_ns: int, frame: str) -> None:
-        sec, nsec = divmod(int(t_ns), 1_000_000_000)
-        self.pack('iI', sec, nsec)
-        self.string(frame)
+@lru_cache(maxsize=16)
+def _tf_layout(frames: tuple[tuple[str, str], ...]) -> tuple[bytes, tuple[tuple[int, int], ...]]:
+    """A TFMessage of these ``(parent, child)`` transforms with zero stamps and poses,
+    and the byte offsets of each one's stamp and pose (filled per message)."""
+    out = CdrWriter()
+    out.pack('I', len(frames))
+    offsets = []
+    for parent, child in frames:
+        out.align(4)
+        stamp_at = len(out.buf)
+        out.header(0, parent)
+        out.string(child)
+        out.align(8)
+        offsets.append((stamp_at, len(out.buf)))
+        out.pack('7d', *(0.0,) * 7)
+    return bytes(out.buf), tuple(offsets)
 
 
 def tf_message_cdr(transforms: list[tuple[int, str, str, Pose2]]) -> bytes:
     """CDR of a ``tf2_msgs/msg/TFMessage`` of planar transforms
-    ``(stamp ns, parent frame, child frame, pose)`` (z = 0, rotation about z)."""
-    out = _Cdr()
-    out.pack('I', len(transforms))
-    for t_ns, parent, child, pose in transforms:
-        out.header(t_ns, parent)
-        out.string(child)
+    ``(stamp ns, parent frame, child frame, pose)`` (z = 0, rotation about z): the
+    numbers packed into the cached layout of its frames (:func:`_tf_layout`)."""
+    layout, offsets = _tf_layout(tuple((parent, child) for _, parent, child, _ in transforms))
+    buf = bytearray(layout)
+    for (t_ns, _, _, pose), (stamp_at, pose_at) in zip(transforms, offsets, strict=True):
+        _STAMP.pack_into(buf, stamp_at, *divmod(int(t_ns), 1_000_000_000))
         half = 0.5 * pose.yaw_rad
-        out.pack('7d', pose.x_m, pose.y_m, 0.0, 0.0, 0.0, math.sin(half), math.cos(half))
-    return bytes(out.buf)
+        _POSE.pack_into(buf, pose_at, pose.x_m, pose.y_m, 0.0, 0.0, 0.0, math.sin(half),
+                        math.cos(half))
+    return bytes(buf)
 
 
 def navsat_fix_cdr(est: Estimate, datum: tuple[float, float, float], t_ns: int,
@@ -220,7 +222,7 @@ def navsat_fix_cdr(est: Estimate, datum: tuple[float, float, float], t_ns: int,
     i, j = est.names.index('px'), est.names.index('py')
     P = est.P
     cov = (P[i, i], P[i, j], 0.0, P[j, i], P[j, j], 0.0, 0.0, 0.0, NOT_ESTIMATED_M2)
-    out = _Cdr()
+    out = CdrWriter()
     out.header(t_ns, frame)
     out.pack('b', _STATUS_FIX)
     out.pack('H', _SERVICE_GPS)
