@@ -1,7 +1,8 @@
 """The faster per-message code of ekf_node (issue 15, latency) gives the same answers as
 the code it replaced: the covariance check as numpy's rule, the ENU conversions at a
 cached datum bit for bit, the TF bytes as rosbags' serializer; and the paced garbage
-collector collects cycles when due, and only then."""
+collector collects cycles when due, and only then; the sensor-errors and /diagnostics
+bytes are rosbags' CDR."""
 
 import gc
 import math
@@ -9,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from lvnav_fusion.estimator.odom_frame import Pose2
 from lvnav_fusion.estimator.fusion import FusionCore
+from lvnav_fusion.estimator.odom_frame import Pose2
 from lvnav_fusion.ros.adapters import (
     deserialize,
     diagnostics_cdr,
