@@ -68,8 +68,9 @@ def _wrap(angle: float) -> float:
 
 @_compiled
 def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
-                   ops: np.ndarray) -> np.ndarray:
-    """The state after ``dt`` s with the gyro rate ``omega_meas`` held (Eq. 5.3-5.16).
+                   ops: np.ndarray, out: np.ndarray) -> None:
+    """``out`` = the state after ``dt`` s with the gyro rate ``omega_meas`` held (Eq.
+    5.3-5.16); ``out`` (n,) the caller's (a returned array costs ~0.5 us to box).
 
     ``x`` (n,) contiguous; ``tau_a`` the acceleration's time constant (Eq. 5.5-5.6);
     ``ops`` (k, 3) rows ``(kind, index, parameter)`` of the error blocks' means: kind 1 a
@@ -77,7 +78,7 @@ def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
     one at ``index, index + 1`` (parameter beta, 1/s; Eq. 5.13-5.14); states without a
     row keep their mean (random walks and constants).
     """
-    out = x.copy()
+    out[:] = x
     V, a, th = x[_V], x[_A], x[_THETA]
     em1 = math.expm1(-dt / tau_a)                # e - 1, accurate for small dt
     out[_A] = a * (1.0 + em1)
@@ -100,7 +101,6 @@ def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
             e = math.exp(-par * dt)
             out[i] = e * ((1.0 + par * dt) * lam + dt * xi)
             out[i + 1] = e * (-par * par * dt * lam + (1.0 - par * dt) * xi)
-    return out
 
 
 @_compiled
@@ -352,7 +352,7 @@ def warm() -> None:
     clone (two test workers, a node's first message) load instead of compiling."""
     n = 6
     x, P, none = np.zeros(n), np.eye(n), np.zeros(0)
-    propagate_mean(x, 0.0, 0.1, 1.0, np.zeros((0, 3)))
+    propagate_mean(x, 0.0, 0.1, 1.0, np.zeros((0, 3)), np.empty(n))
     transition_weights(1.0, 0.0)                 # FilterModel.transition_weights' entry
     nis_and_inverse(np.zeros(1), np.eye(1))      # innovation.nis' entry
     covariance_step(P, 1.0, 0.0, np.zeros((12, n * n)), np.zeros((18, n * n)),

@@ -258,8 +258,9 @@ class FilterModel:
         Python-float arithmetic it replaced); blocks of other process kinds here.
         """
         xs = np.ascontiguousarray(x, dtype=float)
-        out = propagate_mean(xs, float(omega_meas), float(dt), float(self.tau_a),
-                             self._mean_table)
+        out = np.empty_like(xs)
+        propagate_mean(xs, float(omega_meas), float(dt), float(self.tau_a), self._mean_table,
+                       out)
         for i, proc in self._generic_ops:                # error blocks of other kinds
             out[i:i + proc.n_states] = (np.asarray(proc.discretize(dt)[0])
                                         @ xs[i:i + proc.n_states])
