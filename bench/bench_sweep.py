@@ -23,6 +23,7 @@ free cores, the scaling cannot reach 2.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import tempfile
@@ -77,23 +78,38 @@ def _cpu_s(client) -> tuple[float, float]:
             sum(cpu for cpu, pid in nannies.values() if pid != os.getpid()))
 
 
-def _sweep_on(spec, n_workers: int) -> dict[str, float]:
+def _forget() -> None:
+    """Empty this worker's reuse memo (each measured sweep starts from nothing)."""
+    from lvnav_fusion.sweep import reuse
+
+    reuse._PROCESS = None
+
+
+@contextlib.contextmanager
+def _cluster(n_workers: int):
+    """The sweep's own LocalCluster, started and warmed: ``(client, start-up seconds)``."""
     t0 = time.perf_counter()
     client, cluster = open_client(workers=n_workers, log=lambda msg: None)
-    client.wait_for_workers(n_workers)
-    client.run(_warm)
-    startup = time.perf_counter() - t0
     try:
-        worker0, nanny0 = _cpu_s(client)
-        client0 = time.process_time()
-        with tempfile.TemporaryDirectory(prefix='lvnav-bench-sweep-') as tmp:
-            outcome = run_sweep(spec, f'{tmp}/sweep.json', client=client, progress=False,
-                                log=lambda msg: None)
-        client_cpu = time.process_time() - client0
-        worker1, nanny1 = _cpu_s(client)
+        client.wait_for_workers(n_workers)
+        client.run(_warm)
+        yield client, time.perf_counter() - t0
     finally:
         client.close()
         cluster.close()
+
+
+def _measure(client, spec, n_workers: int, point_fn=None) -> dict[str, float]:
+    """One sweep on ``client`` (``point_fn``: ``budget_point`` = every point alone, no
+    reuse; None = the sweep's own evaluation, with reuse) and its CPU seconds."""
+    client.run(_forget)
+    worker0, nanny0 = _cpu_s(client)
+    client0 = time.process_time()
+    with tempfile.TemporaryDirectory(prefix='lvnav-bench-sweep-') as tmp:
+        outcome = run_sweep(spec, f'{tmp}/sweep.json', client=client, progress=False,
+                            point_fn=point_fn, log=lambda msg: None)
+    client_cpu = time.process_time() - client0
+    worker1, nanny1 = _cpu_s(client)
     rows = outcome.report['rows']
     assert outcome.report['n_ok'] == len(rows) == len(grid(spec)), 'a benchmark point failed'
     budget_s = sum(r['budget_s'] for r in rows)
@@ -101,11 +117,35 @@ def _sweep_on(spec, n_workers: int) -> dict[str, float]:
     n_tasks = math.ceil(len(rows) / _auto_chunk(len(rows), n_workers,
                                                 len(spec.axes[-1].values)))
     return {'points_per_s': len(rows) / outcome.wall_s, 'wall_s': outcome.wall_s,
-            'share': budget_s / (n_workers * outcome.wall_s), 'startup_s': startup,
+            'share': budget_s / (n_workers * outcome.wall_s),
             'cpu_s': worker_cpu + (nanny1 - nanny0) + client_cpu,
             'worker_cpu_s': worker_cpu, 'client_cpu_s': client_cpu + (nanny1 - nanny0),
             'point_cpu_s': sum(r['cpu_s'] for r in rows),
             'cores': worker_cpu / outcome.wall_s, 'n': len(rows), 'tasks': n_tasks}
+
+
+def _sweep_on(spec, n_workers: int) -> dict[str, float]:
+    with _cluster(n_workers) as (client, startup):
+        return {**_measure(client, spec, n_workers), 'startup_s': startup}
+
+
+def _mean(runs: list[dict[str, float]]) -> dict[str, float]:
+    return {k: sum(r[k] for r in runs) / len(runs) for k in runs[0]}
+
+
+def _reuse_ab(specs, n_workers: int = 2, rounds: int = 2) -> list[tuple[dict, dict]]:
+    """Each sweep with the sweep's reuse and with every point computed alone, alternated
+    ``rounds`` times on one cluster (the load drifts): ``[(reuse, alone), ...]``."""
+    out = []
+    with _cluster(n_workers) as (client, _):
+        for spec in specs:
+            runs: dict[bool, list] = {True: [], False: []}
+            for _ in range(rounds):
+                for reuse in (True, False):
+                    runs[reuse].append(_measure(client, spec, n_workers,
+                                                None if reuse else budget_point))
+            out.append((_mean(runs[True]), _mean(runs[False])))
+    return out
 
 
 def _serial(spec, n: int | None = None) -> tuple[float, float]:
@@ -118,33 +158,35 @@ def _serial(spec, n: int | None = None) -> tuple[float, float]:
     return len(points) / (time.perf_counter() - t0), (time.process_time() - c0) / len(points)
 
 
-def _sa_on_rows(name: str, label: str, spec, sweep: dict[str, float],
-                alone_cpu: float) -> dict[str, dict[str, Any]]:
-    """The rows of an sa-on sweep on 2 workers: rate, CPU a point, Dask's share."""
-    n = sweep['n']
-    cpu_point = sweep['cpu_s'] / n
-    overhead = 1.0 - sweep['point_cpu_s'] / sweep['cpu_s']
-    return {
-        f'sweep_{name}_points_per_s_2workers': _row(
-            sweep['points_per_s'], 'points/s', f'{label}, 2 workers ({sweep["cores"]:.2f} '
-            f'cores; load average {os.getloadavg()[0]:.1f}); baseline: 2 cores / the CPU '
-            f'a point costs computed alone (the rate of an idle machine without reuse)',
-            2.0 / alone_cpu, sweep['points_per_s'] * alone_cpu / 2.0),
-        f'sweep_{name}_cpu_per_point': _row(
-            cpu_point, 's', f'{label}: every CPU s of the sweep (workers '
-            f'{sweep["worker_cpu_s"] / n:.3f}, client + scheduler + nannies '
-            f'{sweep["client_cpu_s"] / n:.3f} s a point) / points; baseline: a point '
-            f'computed alone; 2 / value = the idle 2-core rate '
-            f'{2.0 / cpu_point:.1f} points/s', alone_cpu, alone_cpu / cpu_point),
-        f'sweep_{name}_dask_overhead_share': _row(
-            overhead, 'fraction', f'{label}: 1 - CPU inside the points (timed in the '
-            f'workers) / every CPU s of the sweep; {n / sweep["tasks"]:.1f} points a '
-            f'task ({sweep["tasks"]} tasks)'),
-    }
-
-
 def _row(value, unit, what, baseline=None, ratio=None) -> dict[str, Any]:
     return {'value': value, 'unit': unit, 'baseline': baseline, 'ratio': ratio, 'what': what}
+
+
+def _sa_on_rows(name: str, label: str, reuse: dict[str, float],
+                alone: dict[str, float]) -> dict[str, dict[str, Any]]:
+    """The rows of an sa-on sweep on 2 workers: rate, CPU a point, Dask's share; with
+    the sweep's reuse against every point computed alone, same cluster, alternated."""
+    n = reuse['n']
+    cpu, cpu_alone = reuse['cpu_s'] / n, alone['cpu_s'] / n
+    load = os.getloadavg()[0]
+    return {
+        f'sweep_{name}_points_per_s_2workers': _row(
+            reuse['points_per_s'], 'points/s', f'{label}, 2 workers ({reuse["cores"]:.2f} '
+            f'cores, load average {load:.1f}); baseline: the same sweep with every point '
+            f'computed alone ({alone["cores"]:.2f} cores); idle 2-core rate = 2 / CPU a '
+            f'point: {2.0 / cpu:.1f} (alone {2.0 / cpu_alone:.1f}) points/s',
+            alone['points_per_s'], reuse['points_per_s'] / alone['points_per_s']),
+        f'sweep_{name}_cpu_per_point': _row(
+            cpu, 's', f'{label}: every CPU s of the sweep / points (workers '
+            f'{reuse["worker_cpu_s"] / n:.3f}, of which inside the points '
+            f'{reuse["point_cpu_s"] / n:.3f}; client + scheduler + nannies '
+            f'{reuse["client_cpu_s"] / n:.3f}); baseline: every point computed alone',
+            cpu_alone, cpu_alone / cpu),
+        f'sweep_{name}_dask_overhead_share': _row(
+            1.0 - reuse['point_cpu_s'] / reuse['cpu_s'], 'fraction',
+            f'{label}: 1 - CPU inside the points (timed in the workers) / every CPU s of '
+            f'the sweep; {n / reuse["tasks"]:.1f} points a task ({reuse["tasks"]} tasks)'),
+    }
 
 
 def run() -> dict[str, dict[str, Any]]:
@@ -157,10 +199,7 @@ def run() -> dict[str, dict[str, Any]]:
     serial = 0.5 * (before + after)                    # before and after: load drifts
     cpu_point = 0.5 * (cpu_before + cpu_after)
     sa_on = _sweep_on(lv, 2)
-    _, sa_on_alone = _serial(lv)
-    selection = _selection()
-    _, selection_alone = _serial(selection)
-    chosen = _sweep_on(selection, 2)
+    (lv_reuse, lv_alone), (sel_reuse, sel_alone) = _reuse_ab([lv, _selection()])
     load_end = os.getloadavg()[0]
     eff = {k: cpu_point * r['n'] / r['cpu_s'] for k, r in (('one', one), ('two', two))}
     return {
@@ -175,10 +214,18 @@ def run() -> dict[str, dict[str, Any]]:
             one['points_per_s'], two['points_per_s'] / one['points_per_s']),
         'sweep_gm1000_cpu_efficiency_1worker': _row(
             eff['one'], 'fraction', 'plain-loop CPU s of the points / every CPU s of the '
-            '1-worker sweep (this process: client, scheduler, nannies; the worker): '
-            '1 - Dask overhead'),
+            '1-worker sweep (this process: client, scheduler, nannies; the worker); above '
+            '1: the sweep reuses work between points (gm-example varies the truth only, '
+            'every point shares one filter pass), Dask overhead in the rows below'),
         'sweep_gm1000_cpu_efficiency_2workers': _row(
             eff['two'], 'fraction', 'the same, 2 workers'),
+        'sweep_gm1000_dask_overhead_share_1worker': _row(
+            1.0 - one['point_cpu_s'] / one['cpu_s'], 'fraction', '1 - CPU inside the points '
+            f'(timed in the worker) / every CPU s of the 1-worker sweep; '
+            f'{one["n"] / one["tasks"]:.0f} points a task'),
+        'sweep_gm1000_dask_overhead_share_2workers': _row(
+            1.0 - two['point_cpu_s'] / two['cpu_s'], 'fraction', 'the same, 2 workers; '
+            f'{two["n"] / two["tasks"]:.0f} points a task'),
         'sweep_gm1000_budget_share_1worker': _row(
             one['share'], 'fraction', 'time inside the batched budget / (workers x wall), '
             '1 worker'),
@@ -192,9 +239,8 @@ def run() -> dict[str, dict[str, Any]]:
             sa_on['points_per_s'], 'points/s', f'4-point sa-on (19-state) budget sweep, 2 '
             f'workers ({sa_on["cores"]:.2f} cores); budget share {sa_on["share"]:.2f}'),
         **_sa_on_rows('sa_on4', '4-point sa-on (GPS service x odometer resolution: '
-                      'nothing shared)', lv, sa_on, sa_on_alone),
-        **_sa_on_rows('selection54', f'54-point sa-on {SELECTION}', selection, chosen,
-                      selection_alone),
+                      'nothing to share)', lv_reuse, lv_alone),
+        **_sa_on_rows('selection54', f'54-point sa-on {SELECTION}', sel_reuse, sel_alone),
     }
 
 

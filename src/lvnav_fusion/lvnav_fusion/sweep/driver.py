@@ -21,6 +21,7 @@ from lvnav_fusion.sweep.output import (
     journal_path,
     open_journal,
     read_existing,
+    report_json,
     to_csv,
 )
 from lvnav_fusion.sweep.pareto import summarize
@@ -169,7 +170,7 @@ def run_sweep(spec: SweepSpec, out_json: str | os.PathLike, *, csv_path: str | N
     run_info.update(computed=computed, wall_s=wall, interrupted=interrupted)
     complete = not interrupted and all(p.id in done for p in points)
     report = _report(spec, points, done, runs, complete)
-    _write_atomic(out, json.dumps(report, indent=1) + '\n')
+    _write_atomic(out, report_json(report))
     journal.unlink(missing_ok=True)
     if csv_path:
         _write_atomic(Path(csv_path), to_csv(spec, report['rows']))

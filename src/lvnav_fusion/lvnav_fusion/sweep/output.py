@@ -12,7 +12,21 @@ from typing import Any
 
 from lvnav_fusion.sweep.spec import SweepError, SweepSpec, _plain
 
-__all__ = ['journal_path', 'open_journal', 'read_existing', 'to_csv', 'write_parquet']
+__all__ = ['journal_path', 'open_journal', 'read_existing', 'report_json', 'to_csv',
+           'write_parquet']
+
+
+def report_json(report: Mapping[str, Any]) -> str:
+    """The sweep's JSON text: its fields indented, each row on one line (JSON's C encoder
+    writes a row; the indenting encoder is pure Python, 0.3 ms a gm-example row)."""
+    head = {k: v for k, v in report.items() if k != 'rows'}
+    text = json.dumps({**head, 'rows': []}, indent=1)
+    rows = report.get('rows') or []
+    if not rows:
+        return text + '\n'
+    assert text.endswith('"rows": []\n}')
+    body = ',\n'.join('  ' + json.dumps(row) for row in rows)
+    return text[:-len('[]\n}')] + '[\n' + body + '\n ]\n}\n'
 
 
 def journal_path(out_json: str | os.PathLike) -> Path:
