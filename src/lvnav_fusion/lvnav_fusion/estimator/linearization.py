@@ -93,20 +93,24 @@ def _integrate_position(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray,
     """The nominal position (in place): ``FilterModel.propagate`` of each step, once per
     distinct state-without-position, rate and ``dt``. The motion does not depend on where
     the vehicle is: ``propagate`` adds the step's displacement to the position, so the
-    displacement from the origin is the same sum (bit for bit)."""
+    displacement from the origin is the same sum (bit for bit: ``np.add.accumulate`` adds
+    in step order). The distinct steps are found for all steps at once (the rate and
+    ``dt`` compared as numbers, ``-0.0 == 0.0``, the state by its bytes)."""
+    K = xbar.shape[0]
+    if K < 2:
+        return
     pos = [State.PX, State.PY]
-    start = np.zeros(xbar.shape[1])
-    moves: dict[tuple, tuple[float, float]] = {}
-    for k in range(1, xbar.shape[0]):
-        start[:] = xbar[k - 1]
-        start[pos] = 0.0
-        key = (start.tobytes(), float(yaw_rate[k - 1]), float(dts[k - 1]))
-        move = moves.get(key)
-        if move is None:
-            step = model.propagate(start, key[1], key[2])
-            move = moves[key] = (float(step[State.PX]), float(step[State.PY]))
-        xbar[k, State.PX] = xbar[k - 1, State.PX] + move[0]
-        xbar[k, State.PY] = xbar[k - 1, State.PY] + move[1]
+    start = xbar[:-1].copy()
+    start[:, pos] = 0.0
+    keys = np.ascontiguousarray(np.column_stack([start, yaw_rate[:K - 1] + 0.0, dts + 0.0]))
+    rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    moves = np.empty((first.size, 2))
+    for u, k in enumerate(first):
+        step = model.propagate(start[k], float(yaw_rate[k]), float(dts[k]))
+        moves[u] = step[State.PX], step[State.PY]
+    for j, i in enumerate(pos):
+        xbar[:, i] = np.add.accumulate(np.concatenate([xbar[:1, i], moves[inverse.ravel(), j]]))
 
 
 def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.ndarray,
