@@ -225,3 +225,19 @@ def test_covariance_step_and_update_equal_the_textbook_products(preset):
             _assert_covariance_close(ekf.P, P_new)
             assert np.array_equal(ekf.P, ekf.P.T) and -np.pi <= ekf.x[4] < np.pi
     assert fused[True] > 40 and fused[False] >= 10 and signs == {True, False}
+
+
+@pytest.mark.parametrize(('z', 'R', 'match'), [
+    ([1.0, 2.0, 3.0], None,
+     r'gps: a 3-vector z needs H 3x11 and R 3x3, got H \(2, 11\), R \(2, 2\)'),
+    ([1.0, 2.0], np.eye(3),
+     r'gps: a 2-vector z needs H 2x11 and R 2x2, got H \(2, 11\), R \(3, 3\)'),
+])
+def test_a_measurement_of_the_wrong_size_is_refused_and_changes_nothing(z, R, match):
+    """The compiled update reads the arrays without bounds checks: sizes are checked first."""
+    ekf = _ekf()
+    ekf.update('gps', [0.5, 0.5])                  # H cached for the kind
+    x, P = ekf.x.copy(), ekf.P.copy()
+    with pytest.raises(ValueError, match=match):
+        ekf.update('gps', z, R)
+    assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)

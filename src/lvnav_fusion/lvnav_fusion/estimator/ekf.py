@@ -233,6 +233,9 @@ class NavigationEKF:
             idx = self._consider[key] = np.array(key, dtype=np.int64)
         threshold = chi2_threshold(self.gate_probability, z.shape[0])
         n, m = self._I.shape[0], z.shape[0]
+        if H.shape != (m, n) or R.shape != (m, m) or h.shape[0] not in (0, m):
+            raise ValueError(f'{sensor}: a {m}-vector z needs H {m}x{n} and R {m}x{m}, got '
+                             f'H {H.shape}, R {R.shape}')  # (the kernel reads unchecked)
         y, S, K, x, P = _empty(m), _empty((m, m)), _empty((n, m)), _empty(n), _empty((n, n))
         code, value = gated_update(self.x, self._P, H, R, z, h, angular, threshold, idx,
                                    y, S, K, x, P)
