@@ -241,3 +241,10 @@ def test_a_measurement_of_the_wrong_size_is_refused_and_changes_nothing(z, R, ma
     with pytest.raises(ValueError, match=match):
         ekf.update('gps', z, R)
     assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)
+
+
+def test_consider_states_outside_the_state_are_refused():
+    ekf = _ekf()
+    match = r'consider states must be state indices 0..10, got \(11,\)'
+    with pytest.raises(ValueError, match=match):
+        ekf.update('gps', [0.5, 0.5], consider=(11,))

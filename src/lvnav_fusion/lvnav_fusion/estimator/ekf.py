@@ -230,6 +230,9 @@ class NavigationEKF:
         key = consider if type(consider) is tuple else tuple(consider)
         idx = self._consider.get(key)
         if idx is None:
+            if not all(0 <= i < self.model.n for i in key):
+                raise ValueError(f'consider states must be state indices 0..'
+                                 f'{self.model.n - 1}, got {key}')
             idx = self._consider[key] = np.array(key, dtype=np.int64)
         threshold = chi2_threshold(self.gate_probability, z.shape[0])
         n, m = self._I.shape[0], z.shape[0]
