@@ -103,12 +103,18 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
     return client, cluster
 
 
+#: The most points a task takes by default. A task costs Dask ~10-15 ms of CPU (worker
+#: and client) besides its points: at 50 points of ~3 ms (gm-example) that was 10 % of
+#: the sweep; 250 of them are under a second.
+MAX_CHUNK = 250
+
+
 def _auto_chunk(n_points: int, n_workers: int, block: int = 1) -> int:
-    """Points per Dask task: about 8 tasks per worker, at most 50 points a task; a multiple
-    of ``block`` (the last axis's length: its points are neighbours in the grid, and a
-    task's points reuse each other's work, :mod:`.reuse`) while that leaves at least two
-    tasks per worker."""
-    size = max(1, min(50, math.ceil(n_points / max(1, 8 * n_workers))))
+    """Points per Dask task: about 8 tasks per worker, at most :data:`MAX_CHUNK` points a
+    task; a multiple of ``block`` (the last axis's length: its points are neighbours in
+    the grid, and a task's points reuse each other's work, :mod:`.reuse`) while that
+    leaves at least two tasks per worker."""
+    size = max(1, min(MAX_CHUNK, math.ceil(n_points / max(1, 8 * n_workers))))
     if block > 1 and n_points >= 2 * max(1, n_workers) * block:
         size = math.ceil(size / block) * block
     return size
