@@ -71,6 +71,12 @@ def test_propagate_equals_the_python_float_arithmetic_bit_for_bit(preset):
         assert np.array_equal(model.propagate(x, omega, dt), _python_propagate(model, x, omega, dt))
 
 
+def test_a_state_of_the_wrong_size_is_refused_by_propagate():
+    model = FilterModel.from_config(load_config('sa-on'))
+    with pytest.raises(ValueError, match=r'state must have 11 entries, got shape \(4,\)'):
+        model.propagate(np.zeros(4), 0.0, 0.1)
+
+
 def test_transition_weights_equal_the_python_float_arithmetic_bit_for_bit():
     rng = np.random.default_rng(4)
     for V, th in zip(rng.normal(0.0, 20.0, 200), rng.uniform(-7.0, 7.0, 200), strict=True):
