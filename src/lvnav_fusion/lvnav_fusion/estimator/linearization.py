@@ -88,41 +88,54 @@ def linearize(nominal: NominalTrajectory, cfg: Mapping[str, Any]) -> Linearizati
         P0_f=model.initial_covariance(), transition_of_step=transition_of_step)
 
 
+def _distinct_inputs(xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.ndarray,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The steps' ``(state without position, rate, dt)``, found for all steps at once (the
+    state by its bytes, the rate and ``dt`` as numbers: ``-0.0 == 0.0``): the states with
+    the position zeroed, the first step of each distinct input in step order, and each
+    step's index into those."""
+    K1 = dts.size
+    start = xbar[:K1].copy()
+    start[:, [State.PX, State.PY]] = 0.0
+    keys = np.ascontiguousarray(np.column_stack([start, yaw_rate[:K1] + 0.0, dts + 0.0]))
+    rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return start, first[order], rank[inverse.ravel()]
+
+
 def _integrate_position(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray,
                         dts: np.ndarray) -> None:
     """The nominal position (in place): ``FilterModel.propagate`` of each step, once per
-    distinct state-without-position, rate and ``dt``. The motion does not depend on where
-    the vehicle is: ``propagate`` adds the step's displacement to the position, so the
-    displacement from the origin is the same sum (bit for bit: ``np.add.accumulate`` adds
-    in step order). The distinct steps are found for all steps at once (the rate and
-    ``dt`` compared as numbers, ``-0.0 == 0.0``, the state by its bytes)."""
-    K = xbar.shape[0]
-    if K < 2:
+    distinct state-without-position, rate and ``dt`` (:func:`_distinct_inputs`). The
+    motion does not depend on where the vehicle is: ``propagate`` adds the step's
+    displacement to the position, so the displacement from the origin is the same sum
+    (bit for bit: ``np.add.accumulate`` adds in step order)."""
+    if xbar.shape[0] < 2:
         return
-    pos = [State.PX, State.PY]
-    start = xbar[:-1].copy()
-    start[:, pos] = 0.0
-    keys = np.ascontiguousarray(np.column_stack([start, yaw_rate[:K - 1] + 0.0, dts + 0.0]))
-    rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
-    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    start, first, of_step = _distinct_inputs(xbar, yaw_rate, dts)
     moves = np.empty((first.size, 2))
     for u, k in enumerate(first):
         step = model.propagate(start[k], float(yaw_rate[k]), float(dts[k]))
         moves[u] = step[State.PX], step[State.PY]
-    for j, i in enumerate(pos):
-        xbar[:, i] = np.add.accumulate(np.concatenate([xbar[:1, i], moves[inverse.ravel(), j]]))
+    for j, i in enumerate((State.PX, State.PY)):
+        xbar[:, i] = np.add.accumulate(np.concatenate([xbar[:1, i], moves[of_step, j]]))
 
 
 def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.ndarray,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``FilterModel.transition`` of every step (Eq. 2.49), computed once per distinct
-    :meth:`~FilterModel.transition_point` (a piecewise-constant nominal has a few): the
-    index of each step's distinct transition, and the per-step ``Phi``, ``Q``, ``B``."""
-    K1 = dts.size
+    :meth:`~FilterModel.transition_point` (a piecewise-constant nominal has a few), which
+    is computed once per distinct input (it reads neither position, like ``propagate``:
+    :func:`_distinct_inputs`): the index of each step's distinct transition (numbered in
+    order of first use), and the per-step ``Phi``, ``Q``, ``B``."""
+    _, first, of_input = _distinct_inputs(xbar, yaw_rate, dts)
     index: dict[tuple[float, float, float], int] = {}
     uniq: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    of_step = np.empty(K1, dtype=np.intp)
-    for k in range(K1):
+    u_of_input = np.empty(first.size, dtype=np.intp)
+    for q, k in enumerate(first):
         dt = float(dts[k])
         point = model.transition_point(xbar[k], float(yaw_rate[k]), dt)
         key = (*point, dt)
@@ -130,7 +143,8 @@ def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.nda
         if u is None:
             u = index[key] = len(uniq)
             uniq.append(model.transition_at(*point, dt))
-        of_step[k] = u
+        u_of_input[q] = u
+    of_step = u_of_input[of_input]
     Phi, Q, B = (np.array([m[i] for m in uniq])[of_step] for i in range(3))
     return of_step, Phi, Q, B
 
