@@ -34,7 +34,10 @@ def _lagging_drive(duration=120.0, seed=1):
 
 def _along_track_errors(delay_s):
     cfg = load_config('dgps', overrides={'compass.enabled': True,
-                                         'fusion.gps.delay_s': delay_s})
+                                         'fusion.gps.delay_s': delay_s,
+                                         # no lag window of its own: the history is
+                                         # the reorder window plus the delay alone
+                                         'fusion.mapmatch.max_lag_s': 0.0})
     core = FusionCore(cfg)
     errors = []
     for r in _lagging_drive():
