@@ -2,8 +2,11 @@
 
 ``lvnav_fusion.analysis.sensitivity.run`` runs the filter once for all sources, then
 propagates every source (P0 sources as factors riding with the total, the others as a
-batch of small blocks) and the total, with each step's matrices built for a stretch of
-steps at once (docs/budget.md, "Where the time goes"). The baseline is the thesis's
+batch of small blocks) and the total; the filter pass and the time loop are compiled
+numba kernels, one call each for all the steps (docs/budget.md, "Where the time goes").
+The first run in the process (``budget_first_run_3_presets``) also loads the kernels from
+numba's disk cache (or compiles them, ~15 s CPU, on a clone where ``kernels.warm()`` has
+not run); the ``batched`` rows are the best of 3 after it. The baseline is the thesis's
 procedure, one source at a time with the literal recursion (``run_naive``: Eq. 2.27-2.30
 in full, the filter re-run for each source), measured in the same process on the same
 problems. Building the problems (linearizing the filter, discretizing the reference) is
@@ -53,12 +56,14 @@ def timed(fn, repeat):
 t0, c0 = time.perf_counter(), time.process_time()
 problems = [build_system(p).problem for p in presets]
 first = (time.perf_counter() - t0, time.process_time() - c0)   # + per-process caches
+first_run = timed(lambda: [run(p) for p in problems], 1)     # + loading the kernels
 build = timed(lambda: [build_system(p) for p in presets], 3)
 configs = [load_config(preset=p) for p in presets]
 per_step = timed(lambda: [land_vehicle_problem(c, distinct_steps=False) for c in configs], 1)
 batched = timed(lambda: [run(p) for p in problems], 3)
 naive = timed(lambda: [run_naive(p) for p in problems], 1)
-print(json.dumps({'start': start, 'first': first, 'build': build, 'per_step': per_step,
+print(json.dumps({'start': start, 'first': first, 'first_run': first_run, 'build': build,
+                  'per_step': per_step,
                   'batched': batched, 'naive': naive,
                   'sources': sum(len(p.sources) for p in problems),
                   'distinct': [len({id(s) for s in p.steps}) for p in problems],
@@ -92,6 +97,10 @@ def run() -> dict[str, dict]:
             f'distinct steps; baseline: every step built afresh (distinct_steps=False)',
             sw, sw / dw),
         'budget_build_3_presets_cpu': _row(dc, 's cpu', 'the same, CPU', sc, sc / dc),
+        'budget_first_run_3_presets': _row(
+            r['first_run'][0], 's', f'the first propagation in a process '
+            f'({r["first_run"][1]:.3g} s cpu): also loads the compiled kernels from the disk '
+            'cache (not in the rows above)'),
         'budget_build_first_3_presets': _row(
             fw, 's', f'the first build in a process ({fc:.3g} s cpu): also fills the '
             'per-process caches (Van Loan discretizations, kinematic expm)'),

@@ -49,14 +49,17 @@ def _filter_pass(problem: SensitivityProblem, steps: _Steps, m: int, p: int
     consts = _filter_consts(steps, m)
     if any(isinstance(c, str) for c in consts):
         return _filter_pass_general(problem, steps, m, p, consts)
-    U = len(steps.uniq)
-    H, R = np.zeros((U, p, m)), np.zeros((U, p, p))
-    rows, npk = np.zeros((U, p), np.intp), np.zeros(U, np.intp)
-    for u, (st, mask) in enumerate(zip(steps.uniq, steps.masks, strict=True)):
-        at = np.flatnonzero(mask)
-        npk[u], rows[u, :at.size] = at.size, at
-        H[u, :at.size] = st.H_f[at]
-        R[u, :at.size, :at.size] = st.R_f[np.ix_(at, at)]
+    M = np.array(steps.masks).reshape(len(steps.uniq), p)
+    rows = np.argsort(~M, axis=1, kind='stable')              # the measured rows first
+    npk = M.sum(axis=1)
+    on = np.arange(p)[None, :] < npk[:, None]                 # (U, p): a measured position
+    H = np.take_along_axis(steps.stack(lambda st: st.H_f), rows[:, :, None], axis=1)
+    H[~on] = 0.0
+    R_f = steps.stack(lambda st: st.R_f)
+    R = np.take_along_axis(np.take_along_axis(R_f, rows[:, :, None], axis=1),
+                           rows[:, None, :], axis=2)
+    R[~(on[:, :, None] & on[:, None, :])] = 0.0
+    rows = np.where(on, rows, 0)
     KK = np.empty((steps.u_of_k.size, m, m + p))
     P = np.empty((steps.u_of_k.size + 1, m, m))
     P[0] = problem.P_f0

@@ -74,8 +74,9 @@ class _Layout:
         """The arguments of :func:`kernels.time_loop` that do not depend on the filter's
         gain, one per distinct step (Eq. 2.20-2.28): the reference matrices padded with
         the dummy state, the total's noise, the R sources' signed factors, the Q and Psi
-        sources' blocks at their own states. Arrays the steps share are computed once."""
-        m, b, idx, nq = self.m, self.b, self.idx, self.nq
+        sources' blocks at their own states: stacked products, and what the steps share (the
+        builder's constants, by identity) computed once."""
+        b, idx, nq = self.b, self.idx, self.nq
         ext = _pad_state
         memo: dict = {}
 
@@ -90,35 +91,31 @@ class _Layout:
             src = np.abs(to_src).argmax(axis=1) + nq if to_src.size else np.zeros(0, int)
             return L, to_src.sum(axis=1), src
 
-        def psi(B, Psi):
-            BPsiB = np.matmul(np.matmul(B, Psi), B.T)
-            return BPsiB, BPsiB.sum(axis=0)
-
         def q_blocks(Q_r):
             return ext(Q_r[:nq], True, True)[np.arange(nq)[:, None, None],
                                              idx[:nq, :, None], idx[:nq, None, :]]
 
+        stack = steps.stack
+        U = len(steps.uniq)
         R = [part(('R', id(st.R_r)), lambda st=st: r_factors(st.R_r)) for st in steps.uniq]
-        P = [part(('Psi', id(st.B), id(st.Psi)), lambda st=st: psi(st.B, st.Psi))
-             for st in steps.uniq]
         r = max(x[0].shape[1] for x in R)
-        L_R = np.zeros((len(R), R[0][0].shape[0], r))
-        r_sign, r_src = np.zeros((len(R), r)), np.zeros((len(R), r), np.intp)
+        L_R = np.zeros((U, R[0][0].shape[0], r))
+        r_sign, r_src = np.zeros((U, r)), np.zeros((U, r), np.intp)
         for u, (L, sign, src) in enumerate(R):
             L_R[u, :, :L.shape[1]], r_sign[u, :sign.size], r_src[u, :src.size] = L, sign, src
-        stack = steps.stack
+        B = stack(lambda st: st.B)                                   # (U, m, j)
+        BPsiB = np.matmul(np.matmul(B[:, None], stack(lambda st: st.Psi)),
+                          B[:, None].transpose(0, 1, 3, 2))          # (U, n_Psi, m, m)
         return {
-            'Phi_e': stack(lambda st: part(('Phi', id(st.Phi_r)),
-                                           lambda: ext(st.Phi_r, True, True))),
-            'BG': stack(lambda st: part(('BG', id(st.B), id(st.Gamma)),
-                                        lambda: ext(st.B @ st.Gamma, False, True))),
-            'H_r': stack(lambda st: ext(st.H_r, False, True)),
-            'C_r': stack(lambda st: ext(st.C_r, False, True)),
+            'Phi_e': ext(stack(lambda st: st.Phi_r), True, True),
+            'BG': ext(np.matmul(B, stack(lambda st: st.Gamma)), False, True),
+            'H_r': ext(stack(lambda st: st.H_r), False, True),
+            'C_r': ext(stack(lambda st: st.C_r), False, True),
             'Phi_f': stack(lambda st: st.Phi_f), 'C_f': stack(lambda st: st.C_f),
             'Qr': stack(lambda st: part(('Qr', id(st.Q_r)), lambda: st.Q_r.sum(axis=0))),
-            'Qf': np.array([x[1] for x in P]),
+            'Qf': BPsiB.sum(axis=1),
             'L_R': L_R, 'r_sign': r_sign, 'r_src': r_src,
             'Qq': stack(lambda st: part(('Qq', id(st.Q_r)), lambda: q_blocks(st.Q_r))
-                        ).reshape(len(R), nq, b, b),
-            'Qpsi': np.array([x[0] for x in P]).reshape(len(R), -1, m, m),
+                        ).reshape(U, nq, b, b),
+            'Qpsi': np.ascontiguousarray(BPsiB),
         }

@@ -8,6 +8,18 @@ import numpy as np
 from lvnav_fusion.analysis.sensitivity.problem import KINDS, SensitivityProblem, Step
 
 
+def _distinct(problem: SensitivityProblem, name: str) -> np.ndarray:
+    """The distinct arrays (by identity: the builder shares them) of one Step field,
+    stacked."""
+    return np.array(list({id(a): a for a in (getattr(st, name) for st in problem.steps)}
+                         .values()))
+
+
+def _reach(problem: SensitivityProblem) -> np.ndarray:
+    """``reach[i, j]``: some ``Phi_r`` couples state j into state i."""
+    return np.any(_distinct(problem, 'Phi_r') != 0, axis=0)
+
+
 def _live_states(problem: SensitivityProblem) -> np.ndarray:
     """Reference states that can ever be nonzero: excited by a P0 or Q source, or reached
     from one through some ``Phi_r``. The others are identically zero (in the land-vehicle
@@ -16,12 +28,10 @@ def _live_states(problem: SensitivityProblem) -> np.ndarray:
     live = np.zeros(n, bool)
     if problem.P_r0.size:
         live |= np.any(problem.P_r0 != 0, axis=(0, 1))
-    uniq = {id(st): st for st in problem.steps}.values()
-    reach = np.zeros((n, n), bool)
-    for st in uniq:
-        if st.Q_r.size:
-            live |= np.any(st.Q_r != 0, axis=(0, 1))
-        reach |= st.Phi_r != 0
+    Q_r = _distinct(problem, 'Q_r')
+    if Q_r.size:
+        live |= np.any(Q_r != 0, axis=(0, 1, 2))
+    reach = _reach(problem)
     while True:
         grown = live | np.any(reach[:, live], axis=1)
         if np.array_equal(grown, live):
@@ -59,10 +69,8 @@ def _supports(problem: SensitivityProblem, order: np.ndarray) -> list[np.ndarray
     it couples to; R and Psi sources excite only the filter's states.
     """
     n = problem.steps[0].Phi_r.shape[0]
-    uniq = list({id(st): st for st in problem.steps}.values())
-    reach = np.zeros((n, n), bool)
-    for st in uniq:
-        reach |= st.Phi_r != 0
+    reach = _reach(problem)
+    Q_r = _distinct(problem, 'Q_r')                 # (distinct, n_Q, n, n)
     pos = {kind: 0 for kind in KINDS}
     out = []
     for i in order:
@@ -73,8 +81,7 @@ def _supports(problem: SensitivityProblem, order: np.ndarray) -> list[np.ndarray
         if src.kind == 'P0':
             live |= np.any(problem.P_r0[j] != 0, axis=0)
         elif src.kind == 'Q':
-            for st in uniq:
-                live |= np.any(st.Q_r[j] != 0, axis=0)
+            live |= np.any(Q_r[:, j] != 0, axis=(0, 1))
         while src.kind in ('P0', 'Q'):
             grown = live | np.any(reach[:, live], axis=1)
             if np.array_equal(grown, live):
@@ -89,9 +96,19 @@ _MATRIX_FIELDS = ('Phi_r', 'Q_r', 'H_r', 'R_r', 'C_r', 'Phi_f', 'Q_f', 'H_f', 'R
                   'B', 'Gamma', 'Psi', 'measured', 'substitute')
 
 
-def _content_key(st: Step) -> tuple:
-    return tuple((np.shape(v), np.asarray(v).tobytes()) if v is not None else None
-                 for v in (getattr(st, f) for f in _MATRIX_FIELDS))
+def _content_key(st: Step, seen: dict[int, tuple]) -> tuple:
+    """The bytes of the recursion's fields, each array's once (``seen``: by identity)."""
+    key = []
+    for f in _MATRIX_FIELDS:
+        v = getattr(st, f)
+        if v is None or isinstance(v, tuple):
+            key.append(v)
+            continue
+        got = seen.get(id(v))
+        if got is None:
+            got = seen[id(v)] = (np.shape(v), np.asarray(v).tobytes(), v)   # v: keeps the id
+        key.append(got[:2])
+    return tuple(key)
 
 
 class _Steps:
@@ -105,12 +122,13 @@ class _Steps:
     def __init__(self, problem: SensitivityProblem, p: int) -> None:
         by_id: dict[int, int] = {}
         by_content: dict[tuple, int] = {}
+        seen: dict[int, tuple] = {}
         self.uniq: list[Step] = []
         self.u_of_k = np.empty(len(problem.steps), dtype=np.intp)
         for k, st in enumerate(problem.steps):
             u = by_id.get(id(st))
             if u is None:
-                key = _content_key(st)
+                key = _content_key(st, seen)
                 u = by_content.get(key)
                 if u is None:
                     u = by_content[key] = len(self.uniq)
