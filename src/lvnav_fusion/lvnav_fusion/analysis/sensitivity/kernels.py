@@ -328,24 +328,22 @@ def _gain_parts(Phi_f, C_f, KK, H_r, BG, C_r, L_R, WY, WC, F, Gr, FKL, CKL):
 
 
 @_jit
-def _total_step(X, At, Gt, Qt, T, TT, GT, Pn, out):
-    """One step of the total (every source on, n + m states) and its P0 factors:
-    ``X = [P^- | V]`` becomes ``[A P^- A^T + Q | A V]``; ``out`` its outputs without R's
-    part, ``GT[:, N:]`` = ``G V``."""
-    N, s = At.shape[0], Gt.shape[0]
-    _mul(At, N, N, X, 0, T, 0)
-    _transpose(T, N, TT)
-    _mul(Gt, s, N, X, 0, GT, 0)
-    for o in range(s):
+def _total_step(X, AG, Qt, T, TT, out):
+    """One step of the total (every source on, n + m states) and its P0 factors, ``AG =
+    [A; G]`` (N + s rows): ``X = [P^- | V]`` becomes ``[A P^- A^T + Q | A V]``; ``out`` its
+    outputs ``diag(G P^- G^T)`` without R's part; ``T[N:, N:]`` is ``G V``."""
+    N = X.shape[0]
+    _mul(AG, AG.shape[0], N, X, 0, T, 0)              # [A; G] [P | V]
+    for o in range(AG.shape[0] - N):
         acc = 0.0
         for c in range(N):
-            acc += GT[o, c] * Gt[o, c]
+            acc += T[N + o, c] * AG[N + o, c]
         out[o] = acc
-    _mul(At, N, N, TT, 0, Pn, 0)
+    _transpose(T, N, TT)
+    _mul(AG, N, N, TT, 0, X, 0)                       # A (A P)^T into X[:, :N]
     for i in range(N):
         for c in range(N):
-            X[i, c] = Pn[i, c] + Qt[i, c]
-    for i in range(N):
+            X[i, c] += Qt[i, c]
         for c in range(N, X.shape[1]):
             X[i, c] = T[i, c]
 
@@ -369,9 +367,8 @@ def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, 
     WY, WC = np.empty((m, m + p)), np.empty((s, m + p))
     Y, CI = np.empty((m, m)), np.empty((s, m))
     F, Gr, FKL, CKL = np.empty((m, n1)), np.empty((s, n1)), np.empty((m, r)), np.empty((s, r))
-    At, Gt, Qt = np.zeros((N, N)), np.empty((s, N)), np.zeros((N, N))
-    T, GT = np.empty(X.shape), np.empty((s, X.shape[1]))
-    TT, Pn = np.empty((N, N)), np.empty((N, N))
+    AG, Qt = np.zeros((N + s, N)), np.zeros((N, N))
+    T, TT = np.empty((N + s, X.shape[1])), np.empty((N, N))
     Tb, Tb2 = np.empty_like(Pb), np.empty_like(Pb)
     GP, res = np.empty((s, SB, Nb)), np.empty((SB, s))
     Phis, Fs, Grs = np.empty((SB, b, b)), np.empty((SB, m, b)), np.empty((SB, s, b))
@@ -381,21 +378,21 @@ def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, 
                     FKL, CKL)
         _put(Y, 0, 0, WY, m, m, 1.0)
         _put(CI, 0, 0, WC, s, m, 1.0)
-        _put(At, 0, 0, Phi_e[u], n, n, 1.0)
-        _put(At, n, 0, F, m, n, 1.0)
-        _put(At, n, n, Y, m, m, 1.0)
-        _put(Gt, 0, 0, Gr, s, n, 1.0)
-        _put(Gt, 0, n, CI, s, m, -1.0)
+        _put(AG, 0, 0, Phi_e[u], n, n, 1.0)
+        _put(AG, n, 0, F, m, n, 1.0)
+        _put(AG, n, n, Y, m, m, 1.0)
+        _put(AG, N, 0, Gr, s, n, 1.0)
+        _put(AG, N, n, CI, s, m, -1.0)
         _put(Qt, 0, 0, Qr[u], n, n, 1.0)
         _put(Qt, n, n, Qf[u], m, m, 1.0)
         for j in range(r):                      # R through the gain: K R K^T, signed terms
             for i in range(m):
                 for c in range(m):
                     Qt[n + i, n + c] += r_sign[u, j] * FKL[i, j] * FKL[c, j]
-        _total_step(X, At, Gt, Qt, T, TT, GT, Pn, out_t[k])
+        _total_step(X, AG, Qt, T, TT, out_t[k])
         for o in range(s):
             for c in range(GV.shape[2]):
-                GV[k, o, c] = GT[o, N + c]
+                GV[k, o, c] = T[N + o, N + c]
         for o in range(s):
             for j in range(r):
                 out_t[k, o] += r_sign[u, j] * (CKL[o, j] * CKL[o, j])
