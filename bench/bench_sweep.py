@@ -85,6 +85,13 @@ def _forget() -> None:
     reuse._PROCESS = None
 
 
+def _reuse_counts() -> dict[str, int]:
+    """What this worker's memo reused (``sweep/reuse.py``)."""
+    from lvnav_fusion.sweep.reuse import process_reuse
+
+    return dict(process_reuse().counts)
+
+
 @contextlib.contextmanager
 def _cluster(n_workers: int):
     """The sweep's own LocalCluster, started and warmed: ``(client, start-up seconds)``."""
@@ -110,6 +117,8 @@ def _measure(client, spec, n_workers: int, point_fn=None) -> dict[str, float]:
                             point_fn=point_fn, log=lambda msg: None)
     client_cpu = time.process_time() - client0
     worker1, nanny1 = _cpu_s(client)
+    counts = list(client.run(_reuse_counts).values())
+    reused = {k: sum(c[k] for c in counts) for k in counts[0]}
     rows = outcome.report['rows']
     assert outcome.report['n_ok'] == len(rows) == len(grid(spec)), 'a benchmark point failed'
     budget_s = sum(r['budget_s'] for r in rows)
@@ -121,7 +130,8 @@ def _measure(client, spec, n_workers: int, point_fn=None) -> dict[str, float]:
             'cpu_s': worker_cpu + (nanny1 - nanny0) + client_cpu,
             'worker_cpu_s': worker_cpu, 'client_cpu_s': client_cpu + (nanny1 - nanny0),
             'point_cpu_s': sum(r['cpu_s'] for r in rows),
-            'cores': worker_cpu / outcome.wall_s, 'n': len(rows), 'tasks': n_tasks}
+            'cores': worker_cpu / outcome.wall_s, 'n': len(rows), 'tasks': n_tasks,
+            **reused}
 
 
 def _sweep_on(spec, n_workers: int) -> dict[str, float]:
@@ -185,7 +195,10 @@ def _sa_on_rows(name: str, label: str, reuse: dict[str, float],
         f'sweep_{name}_dask_overhead_share': _row(
             1.0 - reuse['point_cpu_s'] / reuse['cpu_s'], 'fraction',
             f'{label}: 1 - CPU inside the points (timed in the workers) / every CPU s of '
-            f'the sweep; {n / reuse["tasks"]:.1f} points a task ({reuse["tasks"]} tasks)'),
+            f'the sweep; {n / reuse["tasks"]:.1f} points a task ({reuse["tasks"]:.0f} tasks); '
+            f'the workers reused {reuse["prefix_hits"]:.0f} runs as prefixes of '
+            f'{reuse["runs"]:.0f}, {reuse["filter_hits"]:.0f} filter passes, '
+            f'{reuse["linearize_hits"]:.0f} linearized filters (means of the rounds)'),
     }
 
 

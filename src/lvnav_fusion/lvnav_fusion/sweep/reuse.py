@@ -29,6 +29,7 @@ bounded (the last few of each).
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
@@ -147,7 +148,9 @@ class _Stored:
 @dataclass
 class PointReuse:
     """The reuse memo of one process: :meth:`analyse` is a drop-in for
-    :func:`lvnav_fusion.analysis.sensitivity.run`; the counters say what it reused."""
+    :func:`lvnav_fusion.analysis.sensitivity.run`; the counters say what it reused. The
+    memo's lists are guarded by a lock (a worker may run tasks in several threads); the
+    work itself runs outside it."""
 
     max_filters: int = 6
     max_results: int = 6
@@ -158,6 +161,7 @@ class PointReuse:
     _filters: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _results: list[_Stored] = field(default_factory=list, repr=False)
     _linearized: list[_Linearized] = field(default_factory=list, repr=False)
+    _lock: Any = field(default_factory=threading.Lock, repr=False)
 
     @contextmanager
     def building(self) -> Iterator[None]:
@@ -177,17 +181,19 @@ class PointReuse:
         from lvnav_fusion.estimator.linearization import linearize
 
         key = _digest([nominal.t, nominal.speed, nominal.heading, nominal.yaw_rate])
-        for i, seen in enumerate(self._linearized):
-            if seen.nominal == key and _same_reads(cfg, seen.reads):
-                self._linearized.insert(0, self._linearized.pop(i))
-                self.counts['linearize_hits'] += 1
-                return seen.lin
-        self.counts['linearize_misses'] += 1
+        with self._lock:
+            for i, seen in enumerate(self._linearized):
+                if seen.nominal == key and _same_reads(cfg, seen.reads):
+                    self._linearized.insert(0, self._linearized.pop(i))
+                    self.counts['linearize_hits'] += 1
+                    return seen.lin
+            self.counts['linearize_misses'] += 1
         recorder = _Recorder(cfg)
         lin = linearize(nominal, recorder)
         reads = None if recorder.everything else recorder.reads
-        self._linearized.insert(0, _Linearized(key, reads, lin))
-        del self._linearized[self.max_linearized:]
+        with self._lock:
+            self._linearized.insert(0, _Linearized(key, reads, lin))
+            del self._linearized[self.max_linearized:]
         return lin
 
     def analyse(self, problem: SensitivityProblem) -> BudgetResult:
@@ -196,18 +202,21 @@ class PointReuse:
         sequence = _step_sequence(problem.steps, _ALL_FIELDS)
         times = np.asarray(problem.times, dtype=float)
         K = times.size
-        for stored in self._results:
-            if (stored.head == head and stored.times.size >= K
-                    and stored.sequence.startswith(sequence)
-                    and np.array_equal(stored.times[:K], times)
-                    and stored.result.superposition):
-                self.counts['prefix_hits'] += 1
-                return _prefix(stored.result, K)
-        self.counts['runs'] += 1
+        with self._lock:
+            longer = next((stored for stored in self._results
+                           if stored.head == head and stored.times.size >= K
+                           and stored.sequence.startswith(sequence)
+                           and np.array_equal(stored.times[:K], times)
+                           and stored.result.superposition), None)
+            self.counts['prefix_hits' if longer else 'runs'] += 1
+        if longer is not None:
+            return _prefix(longer.result, K)
         result = run(problem, filter_pass=self._filter_pass)
         # a copy is kept (the caller owns the one it gets; a prefix point gets its own)
-        self._results.insert(0, _Stored(head, sequence, times, _prefix(result, K)))
-        del self._results[self.max_results:]
+        kept = _Stored(head, sequence, times, _prefix(result, K))
+        with self._lock:
+            self._results.insert(0, kept)
+            del self._results[self.max_results:]
         return result
 
     def _filter_pass(self, problem: SensitivityProblem, steps: Any, m: int, p: int
@@ -216,15 +225,17 @@ class PointReuse:
 
         key = (_digest([problem.P_f0, m, p, np.asarray(steps.u_of_k)]),
                _step_sequence(problem.steps, _FILTER_FIELDS))
-        hit = self._filters.get(key)
-        if hit is not None:
-            self._filters.move_to_end(key)
-            self.counts['filter_hits'] += 1
-        else:
-            self.counts['filter_misses'] += 1
-            hit = self._filters[key] = _filter_pass(problem, steps, m, p)
-            while len(self._filters) > self.max_filters:
-                self._filters.popitem(last=False)
+        with self._lock:
+            hit = self._filters.get(key)
+            if hit is not None:
+                self._filters.move_to_end(key)
+            self.counts['filter_hits' if hit is not None else 'filter_misses'] += 1
+        if hit is None:
+            hit = _filter_pass(problem, steps, m, p)
+            with self._lock:
+                self._filters[key] = hit
+                while len(self._filters) > self.max_filters:
+                    self._filters.popitem(last=False)
         # each run gets its own copy (a few ms: the kept one stays as computed, whatever
         # the propagation does with its arrays; writable, as the compiled kernels take them)
         return tuple(a.copy() for a in hit)
@@ -233,9 +244,13 @@ class PointReuse:
 _PROCESS: PointReuse | None = None
 
 
+_PROCESS_LOCK = threading.Lock()
+
+
 def process_reuse() -> PointReuse:
     """This process's memo (a Dask worker keeps it across the tasks it runs)."""
     global _PROCESS
-    if _PROCESS is None:
-        _PROCESS = PointReuse()
-    return _PROCESS
+    with _PROCESS_LOCK:
+        if _PROCESS is None:
+            _PROCESS = PointReuse()
+        return _PROCESS
