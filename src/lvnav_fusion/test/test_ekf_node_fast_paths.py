@@ -130,6 +130,49 @@ def test_sensor_errors_and_diagnostics_bytes_are_rosbags_cdr(preset):
     assert float(health['latency_p99_ms']) == pytest.approx(1.0)
 
 
+def _rosbags(data, msgtype='geometry_msgs/msg/Vector3Stamped'):
+    from lvnav_sim.bagio import jazzy_typestore
+
+    try:
+        return jazzy_typestore().deserialize_cdr(bytes(data), msgtype)
+    except Exception as exc:  # the error the node counts as 'undecodable'
+        return type(exc)
+
+
+def test_gyro_messages_decode_as_rosbags_decodes_them_and_odd_bytes_fall_back_to_it():
+    from lvnav_fusion.ros import adapters
+    from lvnav_sim.bagio import jazzy_typestore
+
+    T = jazzy_typestore().types
+    rng = np.random.default_rng(3)
+    frames_ = ['', 'imu', 'base_link', 'gyro_0', 'ü-frame', 'x' * 61]
+    fast = 0
+    for k in range(400):
+        msg = T['geometry_msgs/msg/Vector3Stamped'](
+            header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+                sec=int(rng.integers(-2**31, 2**31)), nanosec=int(rng.integers(0, 10**9))),
+                frame_id=frames_[k % len(frames_)]),
+            vector=T['geometry_msgs/msg/Vector3'](
+                x=float(rng.normal()), y=float('nan') if k % 7 == 0 else float(rng.normal()),
+                z=float(rng.normal() * 1e3)))
+        data = serialize(msg)
+        fast += adapters._vector3_stamped(data) is not None
+        got = deserialize(data, 'geometry_msgs/msg/Vector3Stamped')
+        want = _rosbags(data)
+        assert (got.header, got.vector.x, got.vector.z) == (want.header, want.vector.x,
+                                                            want.vector.z)
+        assert math.isnan(got.vector.y) == math.isnan(want.vector.y)
+        for odd in (data[:-1], data + b'\x00' * 3, data + b'\x00' * 8, data[:30],
+                    b'\x00\x00' + data[2:], data[:16] + b'\xff' + data[17:]):
+            assert adapters._vector3_stamped(odd) is None
+            try:
+                result = deserialize(odd, 'geometry_msgs/msg/Vector3Stamped')
+            except Exception as exc:
+                result = type(exc)
+            assert repr(result) == repr(_rosbags(odd))     # NaN-safe
+    assert fast == 400
+
+
 class _Cycle:
     def __init__(self):
         self.me = self

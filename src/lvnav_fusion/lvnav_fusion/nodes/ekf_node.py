@@ -324,10 +324,15 @@ class EkfNode(Node):
             return
         t_ns = round(est.stamp * 1e9)
         frames = self.frames
-        map_base, odom_base = frames.advance(est)
-        frame, odom_est = frames.odometry_estimate(est, map_base, odom_base)
-        self.odom_pub.publish(odometry_cdr(odom_est, t_ns, frame,
-                                           frames.settings.base_link_frame))
+        base_frame = frames.settings.base_link_frame
+        if frames.filter_frame(est):        # the filter's own pose: out first, then TF
+            self.odom_pub.publish(odometry_cdr(est, t_ns, frames.settings.map_frame,
+                                               base_frame))
+            map_base, odom_base = frames.advance(est)
+        else:                               # the odom pose
+            map_base, odom_base = frames.advance(est)
+            frame, odom_est = frames.odometry_estimate(est, map_base, odom_base)
+            self.odom_pub.publish(odometry_cdr(odom_est, t_ns, frame, base_frame))
         absolute = has_absolute_position(est)
         if self.tf_pub is not None:
             self.tf_pub.publish(frames.tf_cdr(map_base, odom_base, t_ns, absolute))

@@ -160,13 +160,18 @@ class FusionFrames:
                                   map_to_odom(map_base, odom_base)))
         return tf_message_cdr(transforms)
 
+    def filter_frame(self, est: Estimate) -> bool:
+        """Whether ``/lvnav/fusion/odometry`` is the filter's own estimate in
+        ``map_frame`` (it needs no ``odom`` pose: it can go out before :meth:`advance`)."""
+        return (self.settings.world_frame != self.settings.odom_frame
+                and has_absolute_position(est))
+
     def odometry_estimate(self, est: Estimate, map_base: Pose2,
                           odom_base: Pose2) -> tuple[str, Estimate]:
         """The frame and the estimate of ``/lvnav/fusion/odometry``: the filter's own in
         ``map_frame``, or with the ``odom`` pose (``world_frame == odom_frame``, or no
         absolute position yet)."""
-        if (self.settings.world_frame != self.settings.odom_frame
-                and has_absolute_position(est)):
+        if self.filter_frame(est):
             return self.settings.map_frame, est
         x = est.x.copy()
         x[est.names.index('px')], x[est.names.index('py')] = odom_base.x_m, odom_base.y_m
