@@ -7,7 +7,10 @@ loops: a matrix times a stack is one pass over the stack's rows (long, contiguou
 inner loops), and the structural zeros of the left factor are skipped (exact: a
 skipped term is ``0 * x``). No ``fastmath``: no reassociation, no fused multiply-adds;
 the rounding differs from BLAS's in the last bits only (docs/budget.md measures it).
-``cache=True`` keeps the compiled code in ``__pycache__`` next to this file.
+``cache=True`` keeps the compiled code in ``__pycache__`` next to this file. The kernels
+and every helper they call are in this one file on purpose: numba's disk cache of a
+kernel is invalidated by a change of the kernel's own file only, not of a helper it
+calls from another module.
 """
 
 from __future__ import annotations
@@ -349,6 +352,48 @@ def _total_step(X, AG, Qt, T, TT, out):
 
 
 @_jit
+def _assemble_total(Phi_e, F, Y, Gr, CI, Qr, Qf, r_sign, FKL, AG, Qt):
+    """The total's ``[A; G]`` (Eq. 2.20-2.26: ``A = [[Phi_r, 0], [F, Y]]``, ``G = [G_r,
+    -C_f IKH]``) and ``Q`` (Eq. 2.28, with R through the gain: ``K R K^T`` as signed terms
+    of the R factors)."""
+    m, s = Y.shape[0], CI.shape[0]
+    n = AG.shape[1] - m
+    N = n + m
+    _put(AG, 0, 0, Phi_e, n, n, 1.0)
+    _put(AG, n, 0, F, m, n, 1.0)
+    _put(AG, n, n, Y, m, m, 1.0)
+    _put(AG, N, 0, Gr, s, n, 1.0)
+    _put(AG, N, n, CI, s, m, -1.0)
+    _put(Qt, 0, 0, Qr, n, n, 1.0)
+    _put(Qt, n, n, Qf, m, m, 1.0)
+    for j in range(r_sign.size):
+        for i in range(m):
+            for c in range(m):
+                Qt[n + i, n + c] += r_sign[j] * FKL[i, j] * FKL[c, j]
+
+
+@_jit
+def _batch_noise(Pb, Qq, Qpsi, r_sign, r_src, FKL):
+    """Each source's own ``Q`` (Eq. 2.28) added to the batch: a Q source's block at its
+    states, a Psi source's ``B Psi B^T``, an R source's ``K R K^T`` term."""
+    Nb, SB = Pb.shape[0], Pb.shape[1]
+    m = FKL.shape[0]
+    b, nq, npsi = Nb - m, Qq.shape[0], Qpsi.shape[0]
+    for q in range(nq):
+        for i in range(b):
+            for c in range(b):
+                Pb[i, q, c] += Qq[q, i, c]
+    for q in range(npsi):
+        for i in range(m):
+            for c in range(m):
+                Pb[b + i, SB - npsi + q, b + c] += Qpsi[q, i, c]
+    for j in range(r_sign.size):
+        for i in range(m):
+            for c in range(m):
+                Pb[b + i, r_src[j], b + c] += r_sign[j] * FKL[i, j] * FKL[c, j]
+
+
+@_jit
 def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, r_src, Qq,
               Qpsi, idx, X, Pb, out_b, out_t, GV):
     """Eq. 2.27-2.30 at every step for the total (``X = [P^- | P0 factors]``, n + m
@@ -363,7 +408,7 @@ def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, 
     n, s, p, r = n1 - 1, C_f.shape[1], H_r.shape[1], L_R.shape[2]
     N = n + m
     Nb, SB = Pb.shape[0], Pb.shape[1]
-    b, nq, npsi = Nb - m, Qq.shape[1], Qpsi.shape[1]
+    b = Nb - m
     WY, WC = np.empty((m, m + p)), np.empty((s, m + p))
     Y, CI = np.empty((m, m)), np.empty((s, m))
     F, Gr, FKL, CKL = np.empty((m, n1)), np.empty((s, n1)), np.empty((m, r)), np.empty((s, r))
@@ -378,17 +423,7 @@ def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, 
                     FKL, CKL)
         _put(Y, 0, 0, WY, m, m, 1.0)
         _put(CI, 0, 0, WC, s, m, 1.0)
-        _put(AG, 0, 0, Phi_e[u], n, n, 1.0)
-        _put(AG, n, 0, F, m, n, 1.0)
-        _put(AG, n, n, Y, m, m, 1.0)
-        _put(AG, N, 0, Gr, s, n, 1.0)
-        _put(AG, N, n, CI, s, m, -1.0)
-        _put(Qt, 0, 0, Qr[u], n, n, 1.0)
-        _put(Qt, n, n, Qf[u], m, m, 1.0)
-        for j in range(r):                      # R through the gain: K R K^T, signed terms
-            for i in range(m):
-                for c in range(m):
-                    Qt[n + i, n + c] += r_sign[u, j] * FKL[i, j] * FKL[c, j]
+        _assemble_total(Phi_e[u], F, Y, Gr, CI, Qr[u], Qf[u], r_sign[u], FKL, AG, Qt)
         _total_step(X, AG, Qt, T, TT, out_t[k])
         for o in range(s):
             for c in range(GV.shape[2]):
@@ -409,18 +444,7 @@ def time_loop(u_of_k, KK, Phi_e, BG, H_r, C_r, Phi_f, C_f, Qr, Qf, L_R, r_sign, 
         _batch_left(Phis, Fs, Y, Pb, Tb)
         _block_transpose(Tb, Tb2)
         _batch_left(Phis, Fs, Y, Tb2, Pb)
-        for q in range(nq):
-            for i in range(b):
-                for c in range(b):
-                    Pb[i, q, c] += Qq[u, q, i, c]
-        for q in range(npsi):
-            for i in range(m):
-                for c in range(m):
-                    Pb[b + i, SB - npsi + q, b + c] += Qpsi[u, q, i, c]
-        for j in range(r):
-            for i in range(m):
-                for c in range(m):
-                    Pb[b + i, r_src[u, j], b + c] += r_sign[u, j] * FKL[i, j] * FKL[c, j]
+        _batch_noise(Pb, Qq[u], Qpsi[u], r_sign[u], r_src[u], FKL)
 
 
 def warm() -> None:
