@@ -15,7 +15,8 @@ in ``Q_r``, ``R_r``, ``Psi`` and ``P_r(0)``, so every nonzero term of these matr
 is an *error source* whose contribution can be computed alone and the contributions
 summed (Section 2.2). All sources share the filter's gains ``K_k`` (which depend only on
 the filter's model), so here they are propagated together: a stack of combined
-matrices with a leading source axis, one ``matmul`` per step for all of them.
+matrices, each source at its own states, propagated by one compiled loop over the steps
+(:mod:`~lvnav_fusion.analysis.sensitivity.kernels`).
 
 Linearized filter (Section 2.4). When the filter input depends on the nominal
 trajectory (``Xi_k xbar_r,k != 0``, Eq. 2.50) or the measurement models disagree
@@ -41,7 +42,7 @@ in Joseph form, equal to Eq. 2.7 for the filter's gain, and symmetric in floatin
 Initial combined matrix: ``P_c,0^- = blockdiag(P_r(0), 0)`` (the filter starts from
 ``x_hat_f(0) = 0``, as in Eq. 2.40-2.41).
 
-Everything here is plain numpy; units are whatever the caller's matrices are in.
+Everything here is plain numpy and numba (no ROS); units are whatever the caller's matrices are in.
 """
 
 from lvnav_fusion.analysis.sensitivity.filter_pass import _inv_small as _inv_small
