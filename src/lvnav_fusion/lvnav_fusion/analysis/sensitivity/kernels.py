@@ -451,7 +451,7 @@ def warm() -> None:
     """Compile the kernels (or load them from the disk cache) for the argument types
     :func:`~lvnav_fusion.analysis.sensitivity.run` passes (numba specializes on dtype,
     dimensions and layout, not sizes): a 3-step Section 2.3 example runs through them.
-    ``make setup`` can run it once, so that the first processes of a fresh clone (two
+    ``make setup`` runs it (as the EKF's), so that the first processes of a fresh clone (two
     test workers at once) load the kernels instead of compiling them (~15 s CPU)."""
     from lvnav_fusion.analysis.budget.compute import gm_example_system
     from lvnav_fusion.analysis.sensitivity.propagation import run
