@@ -41,10 +41,11 @@ uses only header stamps; the node clock serves the future-stamp check and the
 diagnostics timer. A bad input (NaN, bad covariance, NO_FIX, impossible lat/lon, a gyro
 beyond full scale, a map pose in another frame, an odometer count going backwards, a
 stale, future or duplicate stamp, a burst, ...) is rejected, counted and logged (the
-first 5 of each reason, then every 100th); the node keeps running and never resets on
-one bad stamp. Every limit and reason: docs/input_limits.md. The checks that need no
-other record (``FusionCore.screen``: future stamps, values, physical limits) run on
-arrival, so such a message is counted at once and never waits in the merge.
+first 5 of each reason, then every 100th, once the callback's estimate is out); the node
+keeps running and never resets on one bad stamp. Every limit and reason:
+docs/input_limits.md. The checks that need no other record (``FusionCore.screen``:
+future stamps, values, physical limits) run on arrival, so such a message is counted at
+once and never waits in the merge.
 
 Input ordering (:class:`lvnav_fusion.ros.input_merge.InputMerge`): each topic arrives in
 stamp order, but the executor takes one message per ready topic in turn, so under load a
@@ -155,6 +156,7 @@ class EkfNode(Node):
         self.core = FusionCore(self.cfg, keep_innovations=False)
         self.datum: tuple[float, float, float] | None = None
         self.rejections: dict[tuple[str, str], int] = {}
+        self.pending_warnings: list[str] = []   # said after the estimate (~2 ms a line)
         self.diagnostics = NodeDiagnostics()
         self.resets_seen = 0
         self.published = 0                      # estimates published
@@ -229,6 +231,7 @@ class EkfNode(Node):
             self.last_publish_wall_s = time.monotonic()
             if self.diagnostics_due:
                 self._publish_diagnostics()
+        self._say_warnings()
         self.idle_gc.after_message(self.published != published)
 
     def _handle_input(self, kind: str, msg: Any, start: float) -> None:
@@ -263,6 +266,7 @@ class EkfNode(Node):
             self._count_rejection(TF_STATIC_INPUT, reason, text)
         if stored:
             self.get_logger().info(f'tf_static: stored {", ".join(stored)}')
+        self._say_warnings()
 
     def _cfg_for(self, kind: str, msg: Any) -> Any:
         """The configuration an input reads (``TfStaticMounts.config_for``: the mount
@@ -282,6 +286,7 @@ class EkfNode(Node):
     def _flush_if_idle(self) -> None:
         if self.merge.idle(time.monotonic()):
             self._drain(math.inf, self._now_s())
+            self._say_warnings()
 
     def _drain(self, horizon: float, now: float) -> None:
         """Apply the waiting inputs with stamps <= ``horizon`` in stamp order, then publish
@@ -358,8 +363,15 @@ class EkfNode(Node):
     def _log_rejection(self, name: str, reason: str, text: str) -> None:
         n = self.rejections.get((name, reason), 0) + 1
         self.rejections[(name, reason)] = n
-        if n <= 5 or n % 100 == 0:
-            self.get_logger().warning(f'rejected ({n} so far): {text}')
+        if n <= 5 or n % 100 == 0:        # said at the end of the callback
+            self.pending_warnings.append(f'rejected ({n} so far): {text}')
+
+    def _say_warnings(self) -> None:
+        """Log the rejections of this callback, now that its estimate is out (rclpy's
+        logger takes ~2 ms a line here: it looks up the caller's source line)."""
+        for text in self.pending_warnings:
+            self.get_logger().warning(text)
+        self.pending_warnings.clear()
 
     # -- diagnostics ------------------------------------------------------------------------
     def _diagnostics_timer(self) -> None:

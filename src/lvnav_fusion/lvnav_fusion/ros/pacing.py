@@ -69,13 +69,17 @@ class IdleGc:
 
 
 def warm_up_filter(model: Any) -> None:
-    """Run the filter's compiled kernels once on a throwaway filter of ``model`` (a
-    :class:`~lvnav_fusion.estimator.filter_model.FilterModel`): numba loads them from its
-    disk cache (~0.3 s here) or compiles them (seconds) on first use, which would
-    otherwise happen in the callback of the first input after start-up, and every input
-    queued behind it would wait."""
+    """Load the filter's compiled kernels now (``ekf_kernels.warm``: every kernel for the
+    argument types the filter passes), then run a throwaway filter of ``model`` (a
+    :class:`~lvnav_fusion.estimator.filter_model.FilterModel`) through a prediction and
+    an update of each kind it linearizes: numba loads a kernel from its disk cache
+    (~0.1-0.3 s each here) or compiles it (seconds) on first use, which would otherwise
+    happen in the callback of the first input (or the first gated fix) after start-up,
+    and every input queued behind it would wait."""
+    from lvnav_fusion.estimator import ekf_kernels
     from lvnav_fusion.estimator.ekf import NavigationEKF
 
+    ekf_kernels.warm()
     x = np.zeros(model.n)
     ekf = NavigationEKF(model, x)
     ekf.predict(0.0, 0.1)
