@@ -59,7 +59,8 @@ def test_all_inputs_follow_the_fixes(tmp_path):
     gps = report['counts']['gps']
     assert gps.get('rejected_gate', 0) < 0.03 * gps['accepted']     # 19 of 940
     for stats in report['innovations'].values():                    # figures in the docs
-        assert math.isfinite(stats['mean_nis_per_dim'])
+        assert math.isfinite(stats['mean_nis_per_dim_all_updates'])
+        assert math.isfinite(stats['mean_nis_per_dim_accepted'])
 
 
 def test_without_fix_the_run_starts_at_odoms_origin_and_ends_13_m_from_it(tmp_path):

@@ -2,10 +2,12 @@
 acceptance line "NIS per input inside its 95 % bounds"; docs/validation.md "Why the GPS
 NIS is outside its bounds").
 
-The mean NIS per dimension of ``lvnav fuse``'s report is over every fix update, gated ones
-included, and its bounds are those of a mean of ``2 N`` independent chi-square(1) terms
-(the Monte Carlo's, 0.998 for a consistent filter on simulated drives, keeps the accepted
-updates only: the same when almost nothing is gated; 1.13 against 1.53 here). On the bag:
+``lvnav fuse``'s report gives the mean NIS per dimension over every fix update, gated
+ones included (``mean_nis_per_dim_all_updates``, 1.53 here), and over the accepted ones
+(``mean_nis_per_dim_accepted``, 1.13: the Monte Carlo's, 0.998 for a consistent filter on
+simulated drives); both are compared with the bounds of a mean of ``2 N`` independent
+chi-square(1) terms. The figures below are read from its ``--innovations`` output. On the
+bag:
 
 - 28-64 s after the first fix the fixes run at 1.6 m/s and then stall at ~0.2 m/s while
   the wheels say 1.0 m/s throughout, and the fix altitude falls ~27 m; the receiver's
@@ -23,8 +25,6 @@ updates only: the same when almost nothing is gated; 1.13 against 1.53 here). On
   residuals gets one (1.03) from an event far above and a rest far below its bounds.
 """
 
-import contextlib
-
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -32,6 +32,7 @@ from test_fuse_startup import HUSKY, HUSKY_CONFIG
 from test_husky_noise import _first_order, _fit, _fix_error, _half_structure, _series
 
 from lvnav_fusion.cli import fuse
+from lvnav_fusion.cli.fuse_report import read_innovations
 from lvnav_fusion.sensors.gps import GpsParams
 from lvnav_sim.config import load_config
 from lvnav_sim.frames import enu_from_geodetic
@@ -55,33 +56,19 @@ def _lag1(z):
     return float(np.corrcoef(z[1:], z[:-1])[0, 1])
 
 
-@contextlib.contextmanager
-def _captured_cores():
-    """The real FusionCore of each ``fuse_bag`` inside, kept for its innovation records."""
-    cores = []
-
-    class Kept(fuse.FusionCore):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            cores.append(self)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(fuse, 'FusionCore', Kept)
-        yield cores
-
-
 def _gps_run(out, overrides, t_first):
-    """Fuse the bag; the GPS updates' times after the first fix, NIS per dimension, gate
-    outcome and innovations normalised per axis."""
-    with _captured_cores() as cores:
-        report = fuse.fuse_bag(HUSKY, out, load_config(None, file=HUSKY_CONFIG,
-                                                       overrides=overrides))
-    recs = [r for r in cores[-1].innovations if r.sensor == 'gps']
-    S = np.array([np.diag(r.S) for r in recs])
-    return {'report': report, 't': np.array([r.stamp for r in recs]) - t_first,
-            'nis': np.array([r.nis / r.dim for r in recs]),
-            'accepted': np.array([r.accepted for r in recs]),
-            'z': np.array([r.innovation for r in recs]) / np.sqrt(S)}
+    """Fuse the bag; from its ``--innovations`` output, the GPS updates' times after the
+    first fix, NIS per dimension, gate outcome and innovations normalised per axis."""
+    rows_path = out.with_name(f'{out.name}_innovations.jsonl')
+    report = fuse.fuse_bag(HUSKY, out, load_config(None, file=HUSKY_CONFIG,
+                                                   overrides=overrides),
+                           innovations_out=rows_path)
+    rows = [r for r in read_innovations(rows_path) if r['sensor'] == 'gps']
+    S = np.array([r['S_diagonal'] for r in rows])
+    return {'report': report, 't': np.array([r['stamp_s'] for r in rows]) - t_first,
+            'nis': np.array([r['nis'] / r['dim'] for r in rows]),
+            'accepted': np.array([r['accepted'] for r in rows]),
+            'z': np.array([r['innovation'] for r in rows]) / np.sqrt(S)}
 
 
 @pytest.fixture(scope='module')
@@ -137,6 +124,9 @@ def test_the_configured_gps_nis_is_the_event_and_correlated_innovations(runs):
     are), the innovation test off too."""
     run = runs['configured']
     nis, acc = run['nis'], run['accepted']
+    stats = run['report']['innovations']['gps']
+    assert stats['mean_nis_per_dim_all_updates'] == pytest.approx(nis.mean(), rel=1e-12)
+    assert stats['mean_nis_per_dim_accepted'] == pytest.approx(nis[acc].mean(), rel=1e-12)
     assert nis.mean() > _bounds(len(nis))[1]
     assert nis[acc].mean() > _bounds(acc.sum())[1]              # 1.13: gated ones out
     event = _window(run, *EVENT_S)

@@ -17,11 +17,15 @@ gps_heading map``); ``--gps-until S`` withholds fixes from ``S`` seconds after t
 message on (dead reckoning from there); ``--report FILE`` writes the statistics as JSON
 (counts, innovation statistics per input, RMS distance to the fixes, final drift;
 with ``--gps-until`` the distance to the withheld fixes 30, 60 and 120 s later and the
-filter's own 1-sigma there). Without a fix the filter starts in ``odom`` from the first
-yaw rate and speed (the odometry is then in frame ``odom``, ``/tf`` has no ``map ->
-odom`` and there is no fused fix until fixes align ``map``); a run whose filter never
-starts ends with one line naming what it waited for (e.g. ``waiting for a yaw rate
-(gyro) or a position fix (gps)``), exit code 1.
+filter's own 1-sigma there); ``--innovations FILE`` writes every update's innovation
+record as JSON lines (:func:`lvnav_fusion.cli.fuse_report.innovation_row`: stamp, sensor,
+accepted, reason, NIS, dimension, innovation, diagonal of S), for checking the
+consistency of one's own data; a path that cannot be written is one line naming the
+option and the file before anything is fused, exit code 2. Without a fix the filter
+starts in ``odom`` from the first yaw rate and speed (the odometry is then in frame
+``odom``, ``/tf`` has no ``map -> odom`` and there is no fused fix until fixes align
+``map``); a run whose filter never starts ends with one line naming what it waited
+for (e.g. ``waiting for a yaw rate (gyro) or a position fix (gps)``), exit code 1.
 Sensor mounts from the bag's ``/tf_static`` as ``ekf_node`` takes them from the topic
 (:class:`lvnav_fusion.ros.mounting.TfStaticMounts`, in bag order: a frame below
 ``base_link`` in the static tree wins over ``fusion.<input>.mount_*_deg``; refused
@@ -42,12 +46,12 @@ import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 
 from lvnav_fusion import sensors
-from lvnav_fusion.cli.fuse_report import fuse_report
+from lvnav_fusion.cli.fuse_report import fuse_report, write_innovations
 from lvnav_fusion.errors import FusionError, InputRejectedError
 from lvnav_fusion.estimator.fusion import Estimate, FusionCore
 from lvnav_fusion.ros.adapters import (
@@ -74,7 +78,7 @@ from lvnav_fusion.ros.tf import (
     has_absolute_position,
 )
 
-__all__ = ['EXIT_NOT_STARTED', 'fuse_bag', 'register']
+__all__ = ['EXIT_NOT_STARTED', 'Fused', 'fuse_bag', 'fuse_run', 'register']
 
 #: Exit code when the filter never started (lvnav's "ran, but the work failed").
 EXIT_NOT_STARTED = 1
@@ -114,6 +118,8 @@ def register(subparsers: Any) -> None:
     p.add_argument('--recover', action='store_true',
                    help='fuse the readable part of a truncated or corrupt bag')
     p.add_argument('--report', default=None, metavar='FILE', help='statistics as JSON')
+    p.add_argument('--innovations', default=None, metavar='FILE',
+                   help="every update's innovation record, one JSON object a line")
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_main, errors=(FusionError,))
 
@@ -138,7 +144,7 @@ def _main(args: argparse.Namespace) -> int:
     cfg = _config(args)
     report = fuse_bag(args.bag, args.out, cfg, inputs=args.inputs,
                       gps_until_s=args.gps_until, recover=args.recover,
-                      tf_static=args.tf_static)
+                      tf_static=args.tf_static, innovations_out=args.innovations)
     for problem in report.get('bag_problems', []):
         print(f'lvnav fuse: damaged bag, skipped: {problem}', file=sys.stderr)
     if args.report:
@@ -163,11 +169,54 @@ def _first_fix_datum(bag: Any, topic: str) -> tuple[float, float, float] | None:
     return None
 
 
+class Fused(NamedTuple):
+    """What :func:`fuse_run` leaves: the core (its ``innovations``, counts) and the report."""
+
+    core: FusionCore
+    report: dict[str, Any]
+
+
 def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
              inputs: Sequence[str] | None = None,
              gps_until_s: float | None = None, recover: bool = False,
-             tf_static: bool = True) -> dict[str, Any]:
-    """Fuse ``bag_in`` into ``bag_out`` (module docstring); returns the statistics.
+             tf_static: bool = True, innovations_out: str | Path | None = None
+             ) -> dict[str, Any]:
+    """Fuse ``bag_in`` into ``bag_out`` (module docstring, :func:`fuse_run`); returns the
+    statistics. ``innovations_out``: write every update's innovation record there (JSON
+    lines, :func:`~lvnav_fusion.cli.fuse_report.write_innovations`), opened before
+    fusing: a path that cannot be written raises :class:`FusionError` naming it, and a
+    run that fails leaves no file."""
+    if innovations_out is None:
+        return fuse_run(bag_in, bag_out, cfg, inputs, gps_until_s, recover, tf_static).report
+    with _output_file('--innovations', innovations_out) as out:
+        run = fuse_run(bag_in, bag_out, cfg, inputs, gps_until_s, recover, tf_static)
+        write_innovations(out, run.core.innovations)
+    return run.report
+
+
+@contextmanager
+def _output_file(option: str, path: str | Path) -> Iterator[IO[str]]:
+    """``path`` open for writing (FusionError naming ``option`` and the path when it
+    cannot be), removed again when the work inside fails."""
+    try:
+        out = open(path, 'w', encoding='utf-8')  # noqa: SIM115 (closed below)
+    except OSError as exc:
+        raise FusionError(f'{option} {path}: cannot write it: '
+                          f'{exc.strerror or exc}') from exc
+    try:
+        with out:
+            yield out
+    except BaseException:
+        Path(path).unlink(missing_ok=True)
+        raise
+
+
+def fuse_run(bag_in: str | Path, bag_out: str | Path, cfg: Any,
+             inputs: Sequence[str] | None = None,
+             gps_until_s: float | None = None, recover: bool = False,
+             tf_static: bool = True) -> Fused:
+    """Fuse ``bag_in`` into ``bag_out`` (module docstring); returns the core and the
+    statistics.
 
     ``tf_static``: take the sensor mounts from the bag's ``/tf_static`` as ``ekf_node``
     does (``TfStaticMounts``; the report's ``tf_static_mounts``, input -> frame, when any).
@@ -218,7 +267,7 @@ def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
         report['tf_static_mounts'] = dict(mounts.used)
     if bag.problems:
         report['bag_problems'] = list(bag.problems)
-    return report
+    return Fused(core, report)
 
 
 def _selected_topics(cfg: Any, inputs: Sequence[str] | None) -> dict[str, tuple[str, tuple]]:

@@ -1,19 +1,24 @@
 """The statistics of ``lvnav fuse`` (its ``--report``): counts, innovation statistics per
 input, the RMS distance of the fused track to the fixes and, with fixes withheld, the
-distance to them 30, 60 and 120 s later with the filter's own 1-sigma there (no rclpy)."""
+distance to them 30, 60 and 120 s later with the filter's own 1-sigma there; and its
+``--innovations`` file, every update's innovation record as one JSON line (no rclpy)."""
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import IO, Any
 
 import numpy as np
 
 from lvnav_fusion.estimator.filter_model import State
 from lvnav_fusion.estimator.fusion import Estimate, FusionCore
+from lvnav_fusion.estimator.innovation import Innovation, nis_per_dim
 
-__all__ = ['fuse_report']
+__all__ = ['fuse_report', 'innovation_row', 'innovation_stats', 'read_innovations',
+           'write_innovations']
 
 
 def _track(estimates: Sequence[Estimate]) -> tuple[np.ndarray, np.ndarray]:
@@ -37,23 +42,38 @@ def _distance_to(t: np.ndarray, p: np.ndarray, pts: Sequence[tuple[float, np.nda
     return np.hypot(ex - zs[keep, 0], ey - zs[keep, 1])
 
 
-def fuse_report(core: FusionCore, estimates: Sequence[Estimate], fixes, withheld,
-            adapter_rejects: Mapping[str, Any], gps_until_s: float | None) -> dict[str, Any]:
-    t, p = _track(estimates)
-    d_fix = _distance_to(t, p, fixes)
-    stats: dict[str, Any] = {}
-    for sensor in sorted({r.sensor for r in core.innovations}):
-        recs = [r for r in core.innovations if r.sensor == sensor]
-        nis = np.array([r.nis / r.dim for r in recs if np.isfinite(r.nis)])
-        acc = np.array([r.accepted for r in recs])
+def innovation_stats(records: Sequence[Innovation]) -> dict[str, dict[str, Any]]:
+    """The report's ``innovations``: per sensor the updates, how many were fused and
+    gated, the mean NIS per dimension over all updates and over the accepted ones
+    (:func:`~lvnav_fusion.estimator.innovation.nis_per_dim`; docs/fusion.md says which
+    bounds go with which), the median test ratio and the RMS innovation."""
+    every = nis_per_dim(records, accepted_only=False)
+    fused = nis_per_dim(records, accepted_only=True)
+    stats: dict[str, dict[str, Any]] = {}
+    for sensor in sorted({r.sensor for r in records}):
+        recs = [r for r in records if r.sensor == sensor]
         stats[sensor] = {
-            'updates': len(recs), 'accepted': int(acc.sum()), 'rejected_by_gate': int(
-                (~acc).sum()),
-            'mean_nis_per_dim': float(nis.mean()) if nis.size else None,
+            'updates': len(recs), 'accepted': sum(r.accepted for r in recs),
+            'rejected_by_gate': sum(r.reason == 'gate' for r in recs),
+            'rejected_numerical': sum(r.reason == 'numerical' for r in recs),
+            'mean_nis_per_dim_all_updates': _mean(every.get(sensor)),
+            'mean_nis_per_dim_accepted': _mean(fused.get(sensor)),
             'median_test_ratio': float(np.median([r.test_ratio for r in recs])),
             'rms_innovation': float(np.sqrt(np.mean(np.concatenate(
                 [r.innovation**2 for r in recs])))),
         }
+    return stats
+
+
+def _mean(nis: tuple[np.ndarray, np.ndarray] | None) -> float | None:
+    return float(nis[1].mean()) if nis is not None and nis[1].size else None
+
+
+def fuse_report(core: FusionCore, estimates: Sequence[Estimate], fixes, withheld,
+            adapter_rejects: Mapping[str, Any], gps_until_s: float | None) -> dict[str, Any]:
+    t, p = _track(estimates)
+    d_fix = _distance_to(t, p, fixes)
+    stats = innovation_stats(core.innovations)
     report: dict[str, Any] = {
         'counts': core.summary(),
         'adapter_rejections': dict(adapter_rejects),
@@ -100,3 +120,36 @@ def _checkpoints(estimates: Sequence[Estimate], withheld, after_s=(30.0, 60.0, 1
             e.get('px') - z[0], e.get('py') - z[1])), 'sigma_m': float(math.sqrt(
                 e.P[State.PX, State.PX] + e.P[State.PY, State.PY]))})
     return out
+
+
+def _finite_or_none(values: Iterable[float]) -> list[float | None]:
+    """JSON has no infinity: a non-finite value (an ``S`` not positive definite) is null."""
+    return [float(v) if math.isfinite(v) else None for v in values]
+
+
+def innovation_row(rec: Innovation) -> dict[str, Any]:
+    """One line of ``--innovations``: the update's stamp (s), sensor (input kind), whether
+    it was fused, the reason it was not (``gate``, ``numerical``; ``''`` when fused), its
+    NIS ``y^T S^-1 y`` and dimension ``m``, the innovation ``y = z - h(x)`` (the sensor's
+    units, angles wrapped) and the diagonal of its covariance ``S`` (units squared); a
+    non-finite number is ``null``."""
+    return {'stamp_s': float(rec.stamp), 'sensor': rec.sensor, 'accepted': bool(rec.accepted),
+            'reason': rec.reason, 'nis': _finite_or_none([rec.nis])[0], 'dim': rec.dim,
+            'innovation': _finite_or_none(np.ravel(rec.innovation)),
+            'S_diagonal': _finite_or_none(np.diagonal(np.atleast_2d(rec.S)))}
+
+
+def write_innovations(out: IO[str], records: Iterable[Innovation]) -> int:
+    """Every record as one JSON object per line (JSON lines), in the order the filter
+    finalised them (stamp order); returns how many."""
+    n = 0
+    for rec in records:
+        out.write(json.dumps(innovation_row(rec), allow_nan=False) + '\n')
+        n += 1
+    return n
+
+
+def read_innovations(path: str | Path) -> list[dict[str, Any]]:
+    """The rows of an ``--innovations`` file (:func:`innovation_row`), in file order."""
+    with open(path, encoding='utf-8') as f:
+        return [json.loads(line) for line in f if line.strip()]

@@ -8,11 +8,17 @@ all sensors: reject when the NIS exceeds the chi-square quantile of
 The EKF applies it inside its compiled update (``ekf_kernels.gated_update``), with the
 same NIS (:func:`nis` is the kernel's) and the same threshold (:func:`chi2_threshold`).
 Large compass disturbances and GPS jumps are rejected this way, not by inflating noise.
+
+The NIS per dimension of a sensor's updates, the consistency statistic, is
+:func:`nis_per_dim` (``lvnav fuse``'s report and the Monte Carlo both take it from there):
+``y^T S^-1 y / m`` of each update whose NIS is finite, over the accepted (fused) updates
+or over all of them, gated ones included.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -20,7 +26,7 @@ import numpy as np
 
 from lvnav_fusion.estimator.ekf_kernels import nis_and_inverse
 
-__all__ = ['Innovation', 'chi2_threshold', 'gate', 'nis']
+__all__ = ['Innovation', 'chi2_threshold', 'gate', 'nis', 'nis_per_dim']
 
 _F8 = np.dtype(np.float64)
 
@@ -99,3 +105,23 @@ def gate(innovation: np.ndarray, S: np.ndarray, probability: float) -> tuple[flo
     value = nis(y, S)
     threshold = chi2_threshold(float(probability), y.size)
     return value, threshold, value <= threshold and math.isfinite(value)
+
+
+def nis_per_dim(records: Iterable[Innovation], accepted_only: bool
+                ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The NIS per dimension ``y^T S^-1 y / m`` of every update per sensor, ``sensor ->
+    (stamps s, values)`` in record order: the one definition of the consistency statistic.
+
+    ``accepted_only``: the fused updates only, the Monte Carlo's (its chi-square bounds
+    assume it: a consistent filter's fused NIS is white chi-square(m) but for the 0.01 %
+    tail the default gate cuts); otherwise every update, gated ones included (it sees a
+    lock-out, where a run of fixes is rejected). Updates with an infinite NIS (``S`` not
+    positive definite, rejected as ``numerical``) are left out of both."""
+    out: dict[str, tuple[list[float], list[float]]] = {}
+    for rec in records:
+        if (rec.accepted or not accepted_only) and math.isfinite(rec.nis):
+            stamps, values = out.setdefault(rec.sensor, ([], []))
+            stamps.append(rec.stamp)
+            values.append(rec.nis / rec.dim)
+    return {sensor: (np.array(s, dtype=float), np.array(v, dtype=float))
+            for sensor, (s, v) in out.items()}

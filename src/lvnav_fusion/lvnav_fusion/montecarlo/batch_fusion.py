@@ -31,6 +31,7 @@ import numpy as np
 
 from lvnav_fusion import sensors
 from lvnav_fusion.estimator.fusion import FusionCore
+from lvnav_fusion.estimator.innovation import nis_per_dim
 from lvnav_fusion.estimator.recovery import reset_to_fix
 from lvnav_fusion.montecarlo.batch_ekf import BatchEKF, BatchUpdate
 from lvnav_fusion.montecarlo.streams import GPS, GYRO, ODOMETER, Streams, sim_streams
@@ -270,12 +271,8 @@ class BatchFusion:
     def nis(self, k: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Run ``k``: NIS / dim of every accepted update per sensor ``(stamps, values)``,
         its core's before the batch and the batch's."""
-        out: dict[str, tuple[list, list]] = {}
-        for rec in self.cores[k].innovations:
-            if rec.accepted:
-                s, v = out.setdefault(rec.sensor, ([], []))
-                s.append(rec.stamp)
-                v.append(rec.nis / rec.dim)
+        out = {kind: (list(s), list(v)) for kind, (s, v) in nis_per_dim(
+            self.cores[k].innovations, accepted_only=True).items()}
         for kind, stamp, nis, accepted, dim in self.log:
             if accepted[k]:
                 s, v = out.setdefault(kind, ([], []))

@@ -31,6 +31,7 @@ import numpy as np
 
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_fusion.estimator.fusion import FusionCore, records_from_simulation
+from lvnav_fusion.estimator.innovation import nis_per_dim
 from lvnav_fusion.montecarlo.batch_fusion import BatchFusion, apply_record, sim_streams
 from lvnav_fusion.montecarlo.errors import track_errors
 from lvnav_fusion.montecarlo.run import simulate_seed
@@ -275,14 +276,10 @@ def _fused(cfgs, chunks, runs: np.ndarray, streams, period: float,
 
 
 def _nis(core) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """NIS / dim of every accepted update, per sensor: ``(stamps, values)``."""
-    nis: dict[str, tuple[list, list]] = {}
-    for rec in core.innovations:
-        if rec.accepted:
-            s, v = nis.setdefault(rec.sensor, ([], []))
-            s.append(rec.stamp)
-            v.append(rec.nis / rec.dim)
-    return {k: (np.array(a), np.array(b)) for k, (a, b) in nis.items()}
+    """NIS / dim of every accepted update, per sensor: ``(stamps, values)``
+    (:func:`~lvnav_fusion.estimator.innovation.nis_per_dim`, accepted only: the bounds
+    of :func:`consistency` are those of white chi-square terms)."""
+    return nis_per_dim(core.innovations, accepted_only=True)
 
 
 #: Runs fused at once by :func:`consistency` and :func:`accuracy` (memory: the chunks and
