@@ -120,6 +120,17 @@ def _auto_chunk(n_points: int, n_workers: int, block: int = 1) -> int:
     return size
 
 
+def _homes(client, n_chunks: int) -> list[list[str] | None]:
+    """A preferred worker per chunk: the grid cut into one contiguous share per worker,
+    so neighbouring points (which share work, :mod:`.reuse`: a worker's memo) mostly
+    run in one process. A preference only (``allow_other_workers``): Dask still moves
+    chunks to an idle worker."""
+    workers = sorted(client.scheduler_info(n_workers=-1)['workers'])
+    if len(workers) < 2:
+        return [None] * n_chunks
+    return [[workers[i * len(workers) // n_chunks]] for i in range(n_chunks)]
+
+
 class _Farm:
     """The Dask tasks of a sweep and the assembly of their results into rows.
 
@@ -137,9 +148,12 @@ class _Farm:
         self.kind: dict[str, tuple[str, Any]] = {}
         self.pending: dict[str, dict[str, Any]] = {}
         if spec.budget:
-            for i in range(0, len(budget_tasks), chunk_size):
+            starts = range(0, len(budget_tasks), chunk_size)
+            homes = _homes(client, len(starts))
+            for i, home in zip(starts, homes, strict=True):
                 chunk = budget_tasks[i:i + chunk_size]
-                f = client.submit(evaluate_chunk, chunk, point_fn, pure=False)
+                f = client.submit(evaluate_chunk, chunk, point_fn, pure=False,
+                                  workers=home, allow_other_workers=home is not None)
                 self.futures.append(f)
                 self.kind[f.key] = ('budget', chunk)
         runs = spec.monte_carlo_runs
