@@ -6,8 +6,9 @@ be written."""
 import numpy as np
 import pytest
 
-from lvnav_fusion.cli.fuse import fuse_run
+from lvnav_fusion.cli.fuse import fuse_bag, fuse_run
 from lvnav_fusion.cli.fuse_report import read_innovations
+from lvnav_fusion.errors import FusionError
 from lvnav_fusion.estimator.innovation import nis_per_dim
 from lvnav_fusion.montecarlo import ekf_consistency
 from lvnav_sim import bagio
@@ -105,3 +106,12 @@ def test_an_innovations_path_that_cannot_be_written_is_one_line_and_exit_2(
     assert len(err) == 1
     assert err[0].startswith(f'lvnav fuse: --innovations {path}: cannot write it: ')
     assert not out.exists()
+
+
+def test_a_run_that_fails_leaves_no_innovations_file(sim_bag, tmp_path):
+    cfg = load_config(overrides={'fusion.gps.topic': '/nope', 'gyro.enabled': False,
+                                 'odometer.enabled': False})
+    rows_path = tmp_path / 'rows.jsonl'
+    with pytest.raises(FusionError, match='none of the input topics'):
+        fuse_bag(sim_bag, tmp_path / 'x', cfg, innovations_out=rows_path)
+    assert not rows_path.exists()
