@@ -13,6 +13,7 @@ from test_distinct_steps import FIELDS, SHORT
 from lvnav_fusion.analysis.map_rows import map_rows, road_map_of
 from lvnav_fusion.analysis.reference_context import ReferenceContext
 from lvnav_fusion.analysis.reference_system import RecordedDrive, land_vehicle_problem
+from lvnav_fusion.estimator.linearization import NominalTrajectory
 from lvnav_fusion.sensors import map_matching
 from lvnav_fusion.sensors.base import Sensor
 from lvnav_sim.config import load_config
@@ -114,3 +115,66 @@ def test_a_piecewise_constant_nominal_computes_few_rows(monkeypatch):
     monkeypatch.setattr(reference_system, '_measurement_rows', counted)
     problem = land_vehicle_problem(load_config(preset='sa-on'))[0]
     assert len(problem.steps) == 3001 and len(calls) <= 4
+
+
+def _numbered(keys) -> list[int]:
+    """Keys renumbered in order of first appearance (None: its own number)."""
+    seen: dict = {}
+    return [-1 - k if key is None else seen.setdefault(key, len(seen))
+            for k, key in enumerate(keys)]
+
+
+def _contexts():
+    from lvnav_fusion.analysis import reference_system
+
+    for preset in (*SENSOR_PRESETS.values(), 'sa-on', 'dgps'):
+        yield preset, reference_system._context(load_config(preset=preset), None)
+    for preset in SENSOR_PRESETS.values():
+        yield f'{preset} on a route', reference_system._context(*_route_drive(preset))
+
+
+def test_step_codes_number_the_samples_as_the_step_keys_do():
+    """``Sensor.step_codes`` (the keys of every sample at once, whole-array operations)
+    partitions the samples exactly as ``step_key`` does, for every sensor on the presets
+    (rates, outages) and on the route drives (the drive's schedule, turns, braking)."""
+    for name, ctx in _contexts():
+        for sensor in ctx.sensors():
+            codes = sensor.step_codes(ctx).tolist()
+            keys = [sensor.step_key(ctx, k) for k in range(ctx.t.size)]
+            assert _numbered(codes) == _numbered(keys), (name, sensor.name)
+
+
+def test_step_codes_without_the_schedule_are_caught(monkeypatch):
+    """GPS codes without the schedule flag: the fixes and the outage would share rows."""
+    from lvnav_fusion.analysis import reference_system
+    from lvnav_fusion.sensors import gps
+
+    monkeypatch.setattr(gps.Gps, 'step_codes', lambda self, ctx: ctx.row_codes('gps'))
+    ctx = reference_system._context(load_config(preset='sa-on'), None)
+    codes = gps.SENSOR.step_codes(ctx).tolist()
+    assert _numbered(codes) != _numbered([gps.SENSOR.step_key(ctx, k)
+                                          for k in range(ctx.t.size)])
+
+
+def test_odometer_rows_per_distinct_input_equal_every_sample_measured():
+    """``linearize`` computes the odometer's filter rows once per distinct state without
+    position and arguments (``Kind.linear_args``): on a route drive (braking, turns) and
+    on the phase-filter preset they equal ``measure`` at every sample, bit for bit."""
+    from lvnav_fusion.analysis import reference_system
+    from lvnav_fusion.sensors import kind
+
+    spec = kind('odometer')
+    for cfg, drive in (_route_drive('sa-off'), (load_config(
+            preset='sa-on', overrides={**SHORT, 'filter.odometer_quantization_model': 'phase'}),
+            None)):
+        ctx = reference_system._context(cfg, drive)
+        lin, model = ctx.lin, ctx.model
+        args = spec.linear_args(model, NominalTrajectory(ctx.t, ctx.speed, ctx.heading,
+                                                         ctx.yaw), lin.period_s)
+        rows = lin.H_f['odometer']
+        for k in range(ctx.t.size):
+            H = spec.measure(model, lin.xbar_f[k], interval_s=float(args['interval_s'][k]),
+                             pulses=float(args['pulses'][k]))[1]
+            assert np.array_equal(rows[k], H) and rows[k].tobytes() == H.tobytes(), k
+        codes = lin.H_f.codes('odometer').tolist()
+        assert _numbered(codes) == _numbered([r.tobytes() for r in rows])

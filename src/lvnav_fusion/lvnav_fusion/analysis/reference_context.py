@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion import sensors
+from lvnav_fusion.estimator.linearization import byte_codes
 
 __all__ = ['LINEARIZE', 'AnalysisRun', 'ReferenceContext']
 
@@ -120,6 +121,37 @@ class ReferenceContext:
                 flags |= ((a <= t) & (t < b)) | ((t == b) & (b >= end))
             self._outage = flags.tolist()
         return self._outage[k]
+
+    def outage_flags(self) -> np.ndarray:
+        """:meth:`outage` of every sample, ``(K,)`` bool."""
+        self.outage(0)
+        return np.array(self._outage, bool)
+
+    def scheduled(self, rate_hz: float) -> np.ndarray:
+        """``k % every(rate_hz) == 0`` of every sample, ``(K,)`` bool."""
+        return np.arange(self.t.size) % self.every(rate_hz) == 0
+
+    def row_codes(self, kind: str) -> np.ndarray:
+        """``(K,)`` numbers of the filter's rows of ``kind`` (``lin.H_f[kind]``) at every
+        sample: equal numbers, equal bytes (the ``tobytes`` of a sensor's ``step_key``)."""
+        codes = getattr(self.lin.H_f, 'codes', None)
+        return codes(kind) if codes is not None else byte_codes(self.lin.H_f[kind])
+
+    @staticmethod
+    def value_codes(values: np.ndarray) -> np.ndarray:
+        """``(K,)`` numbers of a nominal's samples by their bytes (``values[k].tobytes()``)."""
+        return byte_codes(np.asarray(values)[:, None])
+
+    @staticmethod
+    def joint_codes(*columns: np.ndarray) -> np.ndarray:
+        """``(K,)`` numbers of the tuples of the columns' numbers (each ``>= 0``): equal
+        numbers if and only if every column's numbers are equal."""
+        out = np.zeros(columns[0].shape, dtype=np.int64)
+        for c in columns:
+            c = np.asarray(c, dtype=np.int64)
+            out = np.unique(out * (int(c.max(initial=0)) + 1) + c, return_inverse=True)[1]
+            out = out.ravel().astype(np.int64)
+        return out
 
     def sim_model(self, name: str, *args: Any) -> Any:
         """The simulator's sensor model ``name`` (``lvnav_sim.sensors``): its error

@@ -284,35 +284,48 @@ def _measurement_rows(ctx: ReferenceContext, k: int, m: int,
     return H_r, H_f, measured, dz
 
 
-class _RowCache:
-    """The sensors' rows of each sample (:func:`_measurement_rows`) with their bytes (the
-    step key's part), computed once per distinct tuple of the sensors' ``step_key``; a
-    sensor without a key (None) has its rows computed at every sample, and so has every
-    sample when ``keyed`` is false (the reference the keys are tested against)."""
+def _row_groups(ctx: ReferenceContext, m: int, keyed: bool) -> tuple[np.ndarray, list[tuple]]:
+    """The sensors' rows of every sample (:func:`_measurement_rows`) with their bytes (the
+    step key's part), computed once per distinct tuple of the sensors' keys
+    (``Sensor.step_codes``, :meth:`~lvnav_fusion.sensors.base.Sensor.step_key` of every
+    sample at once), at the first sample of each: each sample's index into the list of
+    ``(H_r, H_f, measured, dz, key bytes)``. A sample where a sensor has no key (-1) has its
+    rows computed at that sample, and so has every sample when ``keyed`` is false (the
+    reference the keys are tested against)."""
+    K = ctx.t.size
+    if keyed:
+        cols = [s.step_codes(ctx) for s in ctx.sensors()]
+        own = np.zeros(K, bool)
+        for c in cols:
+            own |= c < 0
+        cols = [np.where(own, 0, c) for c in cols]
+        cols.append(np.where(own, np.arange(K), -1) + 1)
+        group = ctx.joint_codes(*cols)
+    else:
+        group = np.arange(K)
+    first = np.unique(group, return_index=True)[1]        # in order of first sample
+    outs = []
+    for k in first.tolist():
+        H_r, H_f, measured, dz = _measurement_rows(ctx, k, m)
+        outs.append((H_r, H_f, measured, dz,
+                     (measured.tobytes(), H_r.tobytes(), H_f.tobytes(), dz.tobytes())))
+    return group, outs
 
-    def __init__(self, ctx: ReferenceContext, m: int, keyed: bool) -> None:
-        self._ctx, self._m, self._keyed = ctx, m, keyed
-        self._seen: dict[tuple, tuple] = {}
-        self._keys = [s.step_key for s in ctx.sensors()]
 
-    def rows(self, k: int) -> tuple:
-        """``(H_r, H_f, measured, dz, key bytes)`` of sample ``k``."""
-        key = None
-        if self._keyed:
-            ctx = self._ctx
-            key = tuple([f(ctx, k) for f in self._keys])
-            if None in key:
-                key = None
-            else:
-                hit = self._seen.get(key)
-                if hit is not None:
-                    return hit
-        H_r, H_f, measured, dz = _measurement_rows(self._ctx, k, self._m)
-        out = (H_r, H_f, measured, dz,
-               (measured.tobytes(), H_r.tobytes(), H_f.tobytes(), dz.tobytes()))
-        if key is not None:
-            self._seen[key] = out
-        return out
+def _float_codes(values: np.ndarray) -> np.ndarray:
+    """``(K,)`` numbers of floats compared as numbers (a dict's keys: ``-0.0 == 0.0``, a
+    NaN equal to none)."""
+    return np.unique(values, return_inverse=True, equal_nan=False)[1].ravel()
+
+
+def _rounded_codes(values: np.ndarray) -> np.ndarray:
+    """``(K,)`` numbers of ``round(v, 12)`` (Python's) compared as numbers, each distinct
+    value rounded once."""
+    uniq, inverse = np.unique(values, return_inverse=True, equal_nan=False)
+    seen: dict[float, int] = {}
+    codes = np.array([seen.setdefault(round(v, 12), len(seen)) for v in uniq.tolist()],
+                     dtype=np.int64)
+    return codes[inverse.ravel()]
 
 
 def _output_matrices(ctx: ReferenceContext, k: int, s_out: int,
@@ -350,45 +363,56 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
     each sample are keyed with the nominal motion (the kinematic ``Phi_r``, the output
     heading, ``xi_u``) and the filter's transition, and a step whose key was seen shares
     that step's ``Step`` (a piecewise-constant nominal has a few distinct steps; any
-    other nominal just has more). ``distinct=False`` builds every step afresh (the
-    reference the cache is tested against)."""
+    other nominal just has more). The keys are numbered for all samples at once
+    (:func:`_step_groups`). ``distinct=False`` builds every step afresh (the reference
+    the cache is tested against)."""
     lin, T, nk, K = ctx.lin, ctx.T, len(kin), ctx.t.size
     m = len(lin.names)
     substitute = next((sub for s in ctx.sensors()
                        if (sub := s.substitution(ctx)) is not None), None)
     of_step = (lin.transition_of_step if lin.transition_of_step is not None
                else np.arange(K - 1))
-    phi_cache: dict[tuple[float, float], np.ndarray] = {}
-    out_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-    built: dict[tuple, Step] = {}
-    rows = _RowCache(ctx, m, distinct)
-    steps: list[Step] = []
+    transition = np.asarray(of_step)[np.minimum(np.arange(K), K - 2)]
+    row_of, row_outs = _row_groups(ctx, m, distinct)
+    th_mid = ctx.heading + 0.5 * ctx.yaw * T
+    kin_of = ctx.joint_codes(_rounded_codes(th_mid), _rounded_codes(ctx.speed))
+    th_of = _float_codes(ctx.heading)
+    key_cols = (kin_of, th_of, transition, _float_codes(eps * ctx.yaw),
+                _bytes_codes([o[4] for o in row_outs])[row_of])
+    group = ctx.joint_codes(*key_cols) if distinct else np.arange(K)
+    first, of_sample = np.unique(group, return_index=True, return_inverse=True)[1:]
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    phi_cache: dict[int, np.ndarray] = {}
+    out_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     headings, speeds, yaws = ctx.heading.tolist(), ctx.speed.tolist(), ctx.yaw.tolist()
-    transition = [int(i) for i in of_step]
-    for k in range(K):
+    built: list[Step] = []
+    for k in first[order].tolist():
         th, V, yaw = headings[k], speeds[k], yaws[k]
-        th_mid = th + 0.5 * yaw * T
-        kin_key = (round(th_mid, 12), round(V, 12))
-        H_r, H_f, measured, dz, row_bytes = rows.rows(k)
         kf = min(k, K - 2)
-        key = (kin_key, th, transition[kf], eps * yaw, *row_bytes)
-        st = built.get(key) if distinct else None
-        if st is None:
-            if kin_key not in phi_cache:
-                phi_cache[kin_key] = Phi_err.copy()
-                phi_cache[kin_key][:nk, :nk] = _kinematic_Phi(ctx, kin, V, th_mid)
-            if th not in out_cache:              # the outputs depend on the heading only
-                out_cache[th] = _output_matrices(ctx, k, s_out, m)
-            C_r, C_f = out_cache[th]
-            xi_u = np.array([eps * yaw]) if eps and yaw else None
-            st = built[key] = Step(
-                Phi_r=phi_cache[kin_key], Q_r=constants['Q_r'], H_r=H_r, R_r=constants['R_r'],
-                C_r=C_r, Phi_f=lin.Phi_f[kf], Q_f=lin.Q_f[kf], H_f=H_f, R_f=constants['R_f'],
-                C_f=C_f, B=lin.B[kf], Gamma=constants['Gamma'], Psi=constants['Psi'],
-                measured=measured, xi_u=xi_u, dz=dz if np.any(dz) else None,
-                substitute=substitute)
-        steps.append(st)
-    return steps
+        kc, tc = int(kin_of[k]), int(th_of[k])
+        if kc not in phi_cache:
+            phi_cache[kc] = Phi_err.copy()
+            phi_cache[kc][:nk, :nk] = _kinematic_Phi(ctx, kin, V, th + 0.5 * yaw * T)
+        if tc not in out_cache:                  # the outputs depend on the heading only
+            out_cache[tc] = _output_matrices(ctx, k, s_out, m)
+        C_r, C_f = out_cache[tc]
+        H_r, H_f, measured, dz, _ = row_outs[row_of[k]]
+        xi_u = np.array([eps * yaw]) if eps and yaw else None
+        built.append(Step(
+            Phi_r=phi_cache[kc], Q_r=constants['Q_r'], H_r=H_r, R_r=constants['R_r'],
+            C_r=C_r, Phi_f=lin.Phi_f[kf], Q_f=lin.Q_f[kf], H_f=H_f, R_f=constants['R_f'],
+            C_f=C_f, B=lin.B[kf], Gamma=constants['Gamma'], Psi=constants['Psi'],
+            measured=measured, xi_u=xi_u, dz=dz if np.any(dz) else None,
+            substitute=substitute))
+    return [built[i] for i in rank[of_sample.ravel()].tolist()]
+
+
+def _bytes_codes(keys: list[tuple]) -> np.ndarray:
+    """Numbers of hashable keys, equal for equal keys."""
+    seen: dict[tuple, int] = {}
+    return np.array([seen.setdefault(key, len(seen)) for key in keys], dtype=np.int64)
 
 
 def _notes(ctx: ReferenceContext, names: list[str]) -> list[str]:

@@ -18,7 +18,7 @@ import numpy as np
 from lvnav_fusion import sensors
 from lvnav_fusion.estimator.state import State
 
-__all__ = ['Linearization', 'NominalTrajectory', 'linearize']
+__all__ = ['Linearization', 'NominalTrajectory', 'byte_codes', 'linearize']
 
 
 # --- the linearized filter (Section 2.4, 5.3) -----------------------------------------------
@@ -97,13 +97,8 @@ def _distinct_inputs(xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.ndarray,
     K1 = dts.size
     start = xbar[:K1].copy()
     start[:, [State.PX, State.PY]] = 0.0
-    keys = np.ascontiguousarray(np.column_stack([start, yaw_rate[:K1] + 0.0, dts + 0.0]))
-    rows = keys.view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1]))).ravel()
-    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    return start, first[order], rank[inverse.ravel()]
+    of_step = byte_codes(np.column_stack([start, yaw_rate[:K1] + 0.0, dts + 0.0]))
+    return start, np.unique(of_step, return_index=True)[1], of_step
 
 
 def _integrate_position(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray,
@@ -152,21 +147,31 @@ def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.nda
 class _Rows(Mapping):
     """The filter's measurement rows of each kind at every sample (``K x rows x n``),
     computed on first use (an analysis reads only its sensors' kinds); a kind with a
-    fixed Jacobian and no per-sample arguments is evaluated once."""
+    fixed Jacobian and no per-sample arguments is evaluated once, one with
+    ``linear_args`` once per distinct state-without-position and arguments.
+    :meth:`codes` numbers each sample's rows by their bytes."""
 
     def __init__(self, model: Any, nominal: NominalTrajectory, xbar: np.ndarray,
                  T: float) -> None:
         self._args = (model, nominal, xbar, T)
         self._names = model.sensors()
-        self._rows: dict[str, np.ndarray] = {}
+        self._rows: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    def _get(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         hit = self._rows.get(name)
         if hit is None:
             if name not in self._names:
                 raise KeyError(name)
             hit = self._rows[name] = _rows(*self._args, sensors.kind(name))
         return hit
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._get(name)[0]
+
+    def codes(self, name: str) -> np.ndarray:
+        """``(K,)`` numbers of the samples' rows of ``name``: equal numbers, equal bytes
+        (and the other way round)."""
+        return self._get(name)[1]
 
     def __iter__(self):
         return iter(self._names)
@@ -175,13 +180,56 @@ class _Rows(Mapping):
         return len(self._names)
 
 
+def byte_codes(a: np.ndarray) -> np.ndarray:
+    """``(K,)`` numbers of the rows of ``a`` (``K x ...``) by their bytes, in order of
+    first appearance: equal numbers if and only if equal bytes (``-0.0`` is not ``0.0``).
+    Runs of equal rows are found first (one comparison with the row before), so a
+    piecewise-constant ``a`` sorts a few rows."""
+    K = a.shape[0]
+    flat = np.ascontiguousarray(a).reshape(K, -1)
+    if K == 0 or flat.shape[1] == 0:
+        return np.zeros(K, dtype=np.intp)
+    bits = flat.view(np.int64) if flat.dtype.itemsize == 8 else flat.view(np.uint8)
+    starts = np.flatnonzero(np.r_[True, np.any(bits[1:] != bits[:-1], axis=1)])
+    runs = np.ascontiguousarray(flat[starts])
+    rows = runs.view(np.dtype((np.void, runs.dtype.itemsize * runs.shape[1]))).ravel()
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return np.repeat(rank[inverse.ravel()], np.diff(np.r_[starts, K]))
+
+
 def _rows(model: Any, nominal: NominalTrajectory, xbar: np.ndarray, T: float,
-          spec: Any) -> np.ndarray:
+          spec: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Every sample's rows of ``spec`` and their :func:`byte_codes`."""
     K = xbar.shape[0]
-    if spec.fixed_jacobian and spec.linear_kwargs is None:
-        return np.repeat(spec.measure(model, xbar[0])[1][None], K, axis=0)
+    if spec.fixed_jacobian and spec.linear_kwargs is None and spec.linear_args is None:
+        return (np.repeat(spec.measure(model, xbar[0])[1][None], K, axis=0),
+                np.zeros(K, dtype=np.intp))
+    if spec.linear_args is not None:
+        return _distinct_rows(model, nominal, xbar, T, spec)
     rows = []
     for k in range(K):
         kwargs = spec.linear_kwargs(model, nominal, k, T) if spec.linear_kwargs else {}
         rows.append(spec.measure(model, xbar[k], **kwargs)[1])
-    return np.array(rows)
+    out = np.array(rows)
+    return out, byte_codes(out)
+
+
+def _distinct_rows(model: Any, nominal: NominalTrajectory, xbar: np.ndarray, T: float,
+                   spec: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of a kind whose ``H`` does not read the position (``Kind.linear_args``):
+    ``measure`` once per distinct bytes of the state without position and the sample's
+    arguments, at the first such sample (the same inputs but the position)."""
+    args = spec.linear_args(model, nominal, T)
+    start = xbar.copy()
+    start[:, [State.PX, State.PY]] = 0.0
+    of_sample = byte_codes(np.column_stack([start, *(np.asarray(v, float)
+                                                     for v in args.values())]))
+    first = np.unique(of_sample, return_index=True)[1]       # code j first at first[j]
+    distinct = np.array([spec.measure(model, xbar[k],
+                                      **{a: float(v[k]) for a, v in args.items()})[1]
+                         for k in first])
+    codes = byte_codes(distinct)
+    return distinct[of_sample], codes[of_sample]

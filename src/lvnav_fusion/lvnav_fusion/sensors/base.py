@@ -56,7 +56,10 @@ class Kind:
 
     ``measure(model, x, **kwargs) -> (h, H)`` and ``default_cov(model)`` are the filter
     model's (Table A.3); ``linearized(model)`` says whether :func:`linearize` builds
-    rows of it (``linear_kwargs(model, nominal, k, T)``: the arguments at sample ``k``);
+    rows of it (``linear_kwargs(model, nominal, k, T)``: the arguments at sample ``k``;
+    or ``linear_args(model, nominal, T)``: every sample's at once, arrays of length K, for
+    a kind whose ``H`` does not read the position: its rows are computed once per
+    distinct state-without-position and arguments);
     ``on_record(core, meas)`` applies a record (``note(core, meas)`` runs first, even
     before the start); ``check(value)`` is a record check beyond finiteness (``''`` or
     the reason). A kind with ``start_cov`` is a position that can start the filter
@@ -79,6 +82,7 @@ class Kind:
     start_covariance: Callable[[FilterModel, np.ndarray, np.ndarray], None] | None = None
     linearized: Callable[[FilterModel], bool] | None = None
     linear_kwargs: Callable[[FilterModel, NominalTrajectory, int, float], dict] | None = None
+    linear_args: Callable[[FilterModel, NominalTrajectory, float], dict] | None = None
 
 
 @dataclass(frozen=True)
@@ -210,6 +214,22 @@ class Sensor:
         distinct key (``reference_system._steps``). None (the default for a sensor with
         rows): no cheap key, the rows are computed at every sample."""
         return () if type(self).reference_step is Sensor.reference_step else None
+
+    def step_codes(self, ctx: ReferenceContext) -> np.ndarray:
+        """:meth:`step_key` of every sample at once as numbers, ``(K,)``: equal numbers
+        where the keys are equal, ``-1`` where the key is None. A sensor may say them
+        with whole-array operations (they must number its keys' partition; the default
+        calls :meth:`step_key` at each sample)."""
+        K = ctx.t.size
+        if (type(self).reference_step is Sensor.reference_step
+                and type(self).step_key is Sensor.step_key):
+            return np.zeros(K, dtype=np.int64)
+        seen: dict[Hashable, int] = {}
+        out = np.empty(K, dtype=np.int64)
+        for k in range(K):
+            key = self.step_key(ctx, k)
+            out[k] = -1 if key is None else seen.setdefault(key, len(seen))
+        return out
 
     def outputs(self, ctx: ReferenceContext, k: int) -> list[OutputRow]:
         """The analysis outputs this sensor adds, at sample ``k``."""

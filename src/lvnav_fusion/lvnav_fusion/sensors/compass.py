@@ -56,6 +56,13 @@ def _measured(ctx: Any, k: int) -> bool:
     return k % ctx.every(ctx.typed(CompassReference).rate_hz) == 0
 
 
+def _measured_all(ctx: Any) -> np.ndarray:
+    """:func:`_measured` of every sample."""
+    if NAME in ctx.given:
+        return np.asarray(ctx.given[NAME]).astype(bool)
+    return ctx.scheduled(ctx.typed(CompassReference).rate_hz)
+
+
 class Compass(HeadingSensor):
     """The fluxgate compass (module docstring)."""
 
@@ -97,6 +104,11 @@ class Compass(HeadingSensor):
     def step_key(self, ctx: Any, k: int) -> tuple:
         """The nominal heading (Eq. 5.52), the filter's row and the schedule at ``k``."""
         return ctx.heading[k].tobytes(), ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
+
+    def step_codes(self, ctx: Any) -> np.ndarray:
+        """:meth:`step_key` of every sample, as numbers."""
+        return ctx.joint_codes(ctx.value_codes(ctx.heading), ctx.row_codes(NAME),
+                               _measured_all(ctx))
 
     def outputs(self, ctx: Any, k: int) -> list[OutputRow]:
         sn, cs, s2, c2 = _harmonics(float(ctx.heading[k]))

@@ -204,6 +204,10 @@ class Gps(Sensor):
         """The filter's rows and the schedule (rate, outages) at ``k``."""
         return ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
 
+    def step_codes(self, ctx: Any) -> np.ndarray:
+        """:meth:`step_key` of every sample, as numbers."""
+        return ctx.joint_codes(ctx.row_codes(NAME), _measured_all(ctx))
+
     def notes(self, ctx: Any) -> list[str]:
         outages = ctx.typed(GpsReference).outages
         if ctx.drive is not None or not outages:
@@ -217,6 +221,14 @@ def _measured(ctx: Any, k: int) -> bool:
     if NAME in ctx.given:
         return bool(ctx.given[NAME][k])
     return k % ctx.every(ctx.typed(GpsReference).rate_hz) == 0 and not ctx.outage(k)
+
+
+
+def _measured_all(ctx: Any) -> np.ndarray:
+    """:func:`_measured` of every sample."""
+    if NAME in ctx.given:
+        return np.asarray(ctx.given[NAME]).astype(bool)
+    return ctx.scheduled(ctx.typed(GpsReference).rate_hz) & ~ctx.outage_flags()
 
 
 SENSOR = Gps()

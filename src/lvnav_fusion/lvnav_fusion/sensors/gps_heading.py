@@ -73,6 +73,10 @@ class GpsHeading(HeadingSensor):
         """The filter's row and the schedule (rate, outages) at ``k``."""
         return ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
 
+    def step_codes(self, ctx: Any) -> np.ndarray:
+        """:meth:`step_key` of every sample, as numbers."""
+        return ctx.joint_codes(ctx.row_codes(NAME), _measured_all(ctx))
+
     def outputs(self, ctx: Any, k: int) -> list[OutputRow]:
         return [self.bias_output({'gps_heading_const': 1.0})]
 
@@ -85,6 +89,16 @@ def _measured(ctx: Any, k: int) -> bool:
     ref = ctx.typed(GpsHeadingReference)
     return k % ctx.every(ref.rate_hz) == 0 and (ref.available_during_outage
                                                 or not ctx.outage(k))
+
+
+
+def _measured_all(ctx: Any) -> np.ndarray:
+    """:func:`_measured` of every sample."""
+    if NAME in ctx.given:
+        return np.asarray(ctx.given[NAME]).astype(bool)
+    ref = ctx.typed(GpsHeadingReference)
+    scheduled = ctx.scheduled(ref.rate_hz)
+    return scheduled if ref.available_during_outage else scheduled & ~ctx.outage_flags()
 
 
 SENSOR = GpsHeading()

@@ -152,10 +152,12 @@ def phase_after_count(model: Any, x: np.ndarray, distance_m: float, *, pulses: f
     return model.index['odo_phase'], H[0], -float(distance_m)
 
 
-def _linear_kwargs(model: Any, nominal: Any, k: int, T: float) -> dict[str, float]:
-    Tk = float(nominal.t[k] - nominal.t[k - 1]) if k > 0 else T
+def _linear_args(model: Any, nominal: Any, T: float) -> dict[str, np.ndarray]:
+    """Each sample's interval (``T`` at the first) and nominal pulses ``V T / S_o``
+    (Eq. 5.25, 5.34); ``_measure_distance`` reads neither position."""
+    Tk = np.concatenate([[T], np.diff(np.asarray(nominal.t, float))])
     return {'interval_s': Tk,
-            'pulses': float(nominal.speed[k]) * Tk / model.params[NAME].scale_m}
+            'pulses': np.asarray(nominal.speed, float) * Tk / model.params[NAME].scale_m}
 
 
 def _has_bias(model: Any) -> bool:
@@ -241,7 +243,7 @@ class Odometer(Sensor):
         Kind(NAME, 1, measure=_measure_distance,
              default_cov=lambda m: np.array([[m.params[NAME].noise_m ** 2]]),
              on_record=_on_count, check=_check_count, linearized=_has_bias,
-             linear_kwargs=_linear_kwargs),
+             linear_args=_linear_args),
         Kind('speed', 1, measure=_measure_speed,
              default_cov=lambda m: np.array([[m.params[NAME].speed_noise_m_s ** 2]]),
              rate_of=NAME, note=_note_speed, linearized=_has_bias),
@@ -325,6 +327,15 @@ class Odometer(Sensor):
         if k == 0:
             return ()
         return ctx.speed[k].tobytes(), ctx.lin.H_f[NAME][k].tobytes(), _measured(ctx, k)
+
+    def step_codes(self, ctx: Any) -> np.ndarray:
+        """:meth:`step_key` of every sample, as numbers (``k = 0``: its own)."""
+        measured = (np.asarray(ctx.given[NAME]).astype(bool) if NAME in ctx.given
+                    else np.ones(ctx.t.size, bool))
+        first = np.arange(ctx.t.size) == 0
+        return ctx.joint_codes(first, np.where(first, 0, ctx.value_codes(ctx.speed)),
+                               np.where(first, 0, ctx.row_codes(NAME)),
+                               measured & ~first)
 
     def outputs(self, ctx: Any, k: int) -> list[OutputRow]:
         return [OutputRow('odometer_scale_factor_bias', 'm/pulse', 1.0,
