@@ -18,7 +18,7 @@ import numpy as np
 from lvnav_fusion import sensors
 from lvnav_fusion.estimator.state import State
 
-__all__ = ['Linearization', 'NominalTrajectory', 'byte_codes', 'linearize']
+__all__ = ['Linearization', 'NominalTrajectory', 'PerStep', 'byte_codes', 'linearize']
 
 
 # --- the linearized filter (Section 2.4, 5.3) -----------------------------------------------
@@ -49,9 +49,9 @@ class Linearization:
     index: Mapping[str, int]
     period_s: float
     xbar_f: np.ndarray
-    Phi_f: np.ndarray
-    Q_f: np.ndarray
-    B: np.ndarray
+    Phi_f: PerStep                 # (K-1, n, n) as ``PerStep``: ``Phi_f[k]`` an array
+    Q_f: PerStep
+    B: PerStep
     Psi_f: float
     H_f: Mapping[str, np.ndarray]
     R_f: Mapping[str, np.ndarray]
@@ -140,8 +140,31 @@ def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.nda
             uniq.append(model.transition_at(*point, dt))
         u_of_input[q] = u
     of_step = u_of_input[of_input]
-    Phi, Q, B = (np.array([m[i] for m in uniq])[of_step] for i in range(3))
+    Phi, Q, B = (PerStep(np.array([m[i] for m in uniq]), of_step) for i in range(3))
     return of_step, Phi, Q, B
+
+
+class PerStep:
+    """Per-step matrices kept once per distinct one: ``a[k]`` is step ``k``'s (the
+    distinct array itself: steps with equal index share it), ``np.asarray(a)`` the
+    ``(K-1, ...)`` stack, ``a.shape`` its shape. Saves building (and paging in) the stack
+    that a build reads a few entries of."""
+
+    def __init__(self, distinct: np.ndarray, of_step: np.ndarray) -> None:
+        self._distinct, self._of_step = distinct, of_step
+        self.shape = (of_step.size, *distinct.shape[1:])
+        self.dtype = distinct.dtype
+        self.ndim = len(self.shape)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, k: Any) -> np.ndarray:
+        return self._distinct[self._of_step[k]]
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        out = self._distinct[self._of_step]
+        return out if dtype is None else out.astype(dtype)
 
 
 class _Rows(Mapping):
