@@ -153,6 +153,28 @@ class ReferenceContext:
             out = out.ravel().astype(np.int64)
         return out
 
+    @staticmethod
+    def float_codes(values: np.ndarray) -> np.ndarray:
+        """``(K,)`` numbers of floats compared as numbers (as a dict's keys: ``-0.0 ==
+        0.0``, a NaN equal to none)."""
+        return np.unique(values, return_inverse=True, equal_nan=False)[1].ravel()
+
+    @staticmethod
+    def rounded_codes(values: np.ndarray) -> np.ndarray:
+        """``(K,)`` numbers of ``round(v, 12)`` (Python's) compared as numbers, each
+        distinct value rounded once."""
+        uniq, inverse = np.unique(values, return_inverse=True, equal_nan=False)
+        seen: dict[float, int] = {}
+        codes = np.array([seen.setdefault(round(v, 12), len(seen)) for v in uniq.tolist()],
+                         dtype=np.int64)
+        return codes[inverse.ravel()]
+
+    @staticmethod
+    def key_codes(keys: list) -> np.ndarray:
+        """Numbers of hashable keys, equal for equal keys."""
+        seen: dict = {}
+        return np.array([seen.setdefault(key, len(seen)) for key in keys], dtype=np.int64)
+
     def sim_model(self, name: str, *args: Any) -> Any:
         """The simulator's sensor model ``name`` (``lvnav_sim.sensors``): its error
         processes are the reference's (one definition of each model). Its random

@@ -312,22 +312,6 @@ def _row_groups(ctx: ReferenceContext, m: int, keyed: bool) -> tuple[np.ndarray,
     return group, outs
 
 
-def _float_codes(values: np.ndarray) -> np.ndarray:
-    """``(K,)`` numbers of floats compared as numbers (a dict's keys: ``-0.0 == 0.0``, a
-    NaN equal to none)."""
-    return np.unique(values, return_inverse=True, equal_nan=False)[1].ravel()
-
-
-def _rounded_codes(values: np.ndarray) -> np.ndarray:
-    """``(K,)`` numbers of ``round(v, 12)`` (Python's) compared as numbers, each distinct
-    value rounded once."""
-    uniq, inverse = np.unique(values, return_inverse=True, equal_nan=False)
-    seen: dict[float, int] = {}
-    codes = np.array([seen.setdefault(round(v, 12), len(seen)) for v in uniq.tolist()],
-                     dtype=np.int64)
-    return codes[inverse.ravel()]
-
-
 def _output_matrices(ctx: ReferenceContext, k: int, s_out: int,
                      m: int) -> tuple[np.ndarray, np.ndarray]:
     C_r, C_f = np.zeros((s_out, ctx.n)), np.zeros((s_out, m))
@@ -340,8 +324,27 @@ def _output_matrices(ctx: ReferenceContext, k: int, s_out: int,
     return C_r, C_f
 
 
+#: ``_kinematic_Phi`` of recent ``(states, V, th, T)`` (the points of a sweep share it)
+_KINEMATIC_PHI: dict[tuple, np.ndarray] = {}
+_KINEMATIC_PHI_MAX = 64
+
+
 def _kinematic_Phi(ctx: ReferenceContext, kin: list[str], V: float, th: float) -> np.ndarray:
-    """``exp(F T)`` of Eq. 5.37-5.42 (and the sensors' kinematic rows, e.g. 5.59)."""
+    """``exp(F T)`` of Eq. 5.37-5.42 (and the sensors' kinematic rows, e.g. 5.59), kept
+    for the process by the states' names and the numbers' bytes (``F`` is a function of
+    them: the kinematic rows' sensors are the registry's)."""
+    key = (tuple(kin), np.array([V, th, ctx.T], float).tobytes())
+    hit = _KINEMATIC_PHI.get(key)
+    if hit is None:
+        hit = _exp_kinematic(ctx, kin, V, th)
+        hit.setflags(write=False)
+        if len(_KINEMATIC_PHI) >= _KINEMATIC_PHI_MAX:
+            _KINEMATIC_PHI.pop(next(iter(_KINEMATIC_PHI)), None)
+        _KINEMATIC_PHI[key] = hit
+    return hit
+
+
+def _exp_kinematic(ctx: ReferenceContext, kin: list[str], V: float, th: float) -> np.ndarray:
     F = np.zeros((len(kin), len(kin)))
     s, c = math.sin(th), math.cos(th)
     F[0, 2], F[0, 4] = s, V * c
@@ -363,9 +366,10 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
     each sample are keyed with the nominal motion (the kinematic ``Phi_r``, the output
     heading, ``xi_u``) and the filter's transition, and a step whose key was seen shares
     that step's ``Step`` (a piecewise-constant nominal has a few distinct steps; any
-    other nominal just has more). The keys are numbered for all samples at once
-    (:func:`_step_groups`). ``distinct=False`` builds every step afresh (the reference
-    the cache is tested against)."""
+    other nominal just has more). The keys of all samples are numbered at once (the
+    ``*_codes`` of :class:`ReferenceContext`: the partition a dict of the keys makes).
+    ``distinct=False`` builds every step afresh (the reference the cache is tested
+    against)."""
     lin, T, nk, K = ctx.lin, ctx.T, len(kin), ctx.t.size
     m = len(lin.names)
     substitute = next((sub for s in ctx.sensors()
@@ -375,10 +379,10 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
     transition = np.asarray(of_step)[np.minimum(np.arange(K), K - 2)]
     row_of, row_outs = _row_groups(ctx, m, distinct)
     th_mid = ctx.heading + 0.5 * ctx.yaw * T
-    kin_of = ctx.joint_codes(_rounded_codes(th_mid), _rounded_codes(ctx.speed))
-    th_of = _float_codes(ctx.heading)
-    key_cols = (kin_of, th_of, transition, _float_codes(eps * ctx.yaw),
-                _bytes_codes([o[4] for o in row_outs])[row_of])
+    kin_of = ctx.joint_codes(ctx.rounded_codes(th_mid), ctx.rounded_codes(ctx.speed))
+    th_of = ctx.float_codes(ctx.heading)
+    key_cols = (kin_of, th_of, transition, ctx.float_codes(eps * ctx.yaw),
+                ctx.key_codes([o[4] for o in row_outs])[row_of])
     group = ctx.joint_codes(*key_cols) if distinct else np.arange(K)
     first, of_sample = np.unique(group, return_index=True, return_inverse=True)[1:]
     order = np.argsort(first)
@@ -407,12 +411,6 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
             measured=measured, xi_u=xi_u, dz=dz if np.any(dz) else None,
             substitute=substitute))
     return [built[i] for i in rank[of_sample.ravel()].tolist()]
-
-
-def _bytes_codes(keys: list[tuple]) -> np.ndarray:
-    """Numbers of hashable keys, equal for equal keys."""
-    seen: dict[tuple, int] = {}
-    return np.array([seen.setdefault(key, len(seen)) for key in keys], dtype=np.int64)
 
 
 def _notes(ctx: ReferenceContext, names: list[str]) -> list[str]:
