@@ -225,9 +225,14 @@ def test_interrupted_sweep_resumes_without_recomputing_finished_points(client, t
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) mid-sweep."""
     sweep = tmp_path / 'slow.yaml'
     sweep.write_text(yaml.safe_dump({
-        'preset': 'gm-example', 'set': {'duration_s': 100.0, 'T': 0.1},  # ~0.15 s a point
-        'axes': {'tau_r': [0.5, 1.0, 1.5], 'r_r': [0.5, 1.0, 2.0, 4.0]},
+        'preset': 'gm-example', 'set': {'duration_s': 100.0, 'T': 0.1},
+        # 120 points of ~20 ms (compiled kernels; ~0.15 s before): the SIGINT, ~0.05 s
+        # after the third point, must find most of them still to do (with 12 points the
+        # sweep could finish first and exit 0)
+        'axes': {'tau_r': [0.5 + 0.1 * i for i in range(12)],
+                 'r_r': [0.5 * (i + 1) for i in range(10)]},
     }), encoding='utf-8')
+    n_points = 120
     out = tmp_path / 'slow.json'
     log = (tmp_path / 'stderr.txt').open('w', encoding='utf-8')
     proc = subprocess.Popen(
@@ -253,10 +258,10 @@ def test_interrupted_sweep_resumes_without_recomputing_finished_points(client, t
     partial = json.loads(out.read_text(encoding='utf-8'))
     assert partial['complete'] is False
     finished = {r['id']: r for r in partial['rows'] if r['status'] == 'ok'}
-    assert 3 <= len(finished) < 12
+    assert 3 <= len(finished) < n_points
     outcome = run_sweep(load_sweep(sweep), out, client=client, progress=False)
-    assert outcome.report['complete'] and outcome.report['n_ok'] == 12
-    assert outcome.computed == 12 - len(partial['rows'])
+    assert outcome.report['complete'] and outcome.report['n_ok'] == n_points
+    assert outcome.computed == n_points - len(partial['rows'])
     resumed = _rows_by_id(out)
     assert all(resumed[i] == r for i, r in finished.items())
 
