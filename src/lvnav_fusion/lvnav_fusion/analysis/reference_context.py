@@ -144,14 +144,9 @@ class ReferenceContext:
 
     @staticmethod
     def joint_codes(*columns: np.ndarray) -> np.ndarray:
-        """``(K,)`` numbers of the tuples of the columns' numbers (each ``>= 0``): equal
-        numbers if and only if every column's numbers are equal."""
-        out = np.zeros(columns[0].shape, dtype=np.int64)
-        for c in columns:
-            c = np.asarray(c, dtype=np.int64)
-            out = np.unique(out * (int(c.max(initial=0)) + 1) + c, return_inverse=True)[1]
-            out = out.ravel().astype(np.int64)
-        return out
+        """``(K,)`` numbers of the tuples of the columns' integers, in order of first
+        appearance: equal numbers if and only if every column's integers are equal."""
+        return byte_codes(np.column_stack([np.asarray(c, dtype=np.int64) for c in columns]))
 
     @staticmethod
     def float_codes(values: np.ndarray) -> np.ndarray:

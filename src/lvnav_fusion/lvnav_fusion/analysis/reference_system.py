@@ -383,16 +383,13 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
     th_of = ctx.float_codes(ctx.heading)
     key_cols = (kin_of, th_of, transition, ctx.float_codes(eps * ctx.yaw),
                 ctx.key_codes([o[4] for o in row_outs])[row_of])
-    group = ctx.joint_codes(*key_cols) if distinct else np.arange(K)
-    first, of_sample = np.unique(group, return_index=True, return_inverse=True)[1:]
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
+    group = ctx.joint_codes(*key_cols) if distinct else np.arange(K)  # by first sample
+    first = np.unique(group, return_index=True)[1]
     phi_cache: dict[int, np.ndarray] = {}
     out_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     headings, speeds, yaws = ctx.heading.tolist(), ctx.speed.tolist(), ctx.yaw.tolist()
     built: list[Step] = []
-    for k in first[order].tolist():
+    for k in first.tolist():
         th, V, yaw = headings[k], speeds[k], yaws[k]
         kf = min(k, K - 2)
         kc, tc = int(kin_of[k]), int(th_of[k])
@@ -410,7 +407,7 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
             C_f=C_f, B=lin.B[kf], Gamma=constants['Gamma'], Psi=constants['Psi'],
             measured=measured, xi_u=xi_u, dz=dz if np.any(dz) else None,
             substitute=substitute))
-    return [built[i] for i in rank[of_sample.ravel()].tolist()]
+    return [built[i] for i in group.tolist()]
 
 
 def _notes(ctx: ReferenceContext, names: list[str]) -> list[str]:
