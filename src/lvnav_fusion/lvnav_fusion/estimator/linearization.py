@@ -125,7 +125,7 @@ def _transitions(model: Any, xbar: np.ndarray, yaw_rate: np.ndarray, dts: np.nda
     :meth:`~FilterModel.transition_point` (a piecewise-constant nominal has a few), which
     is computed once per distinct input (it reads neither position, like ``propagate``:
     :func:`_distinct_inputs`): the index of each step's distinct transition (numbered in
-    order of first use), and the per-step ``Phi``, ``Q``, ``B``."""
+    order of first use), and the per-step ``Phi``, ``Q``, ``B`` (:class:`PerStep`)."""
     _, first, of_input = _distinct_inputs(xbar, yaw_rate, dts)
     index: dict[tuple[float, float, float], int] = {}
     uniq: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
