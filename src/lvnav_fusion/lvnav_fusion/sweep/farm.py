@@ -4,6 +4,7 @@ tasks (chunks of points, batches of Monte Carlo seeds) with the assembly of thei
 from __future__ import annotations
 
 import math
+import pickle
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
@@ -131,6 +132,18 @@ def _homes(client, n_chunks: int) -> list[list[str] | None]:
     return [[workers[i * len(workers) // n_chunks]] for i in range(n_chunks)]
 
 
+def _packed_chunk(tasks: Sequence[Any], point_fn) -> bytes:
+    """:func:`evaluate_chunk` as a Dask task: its rows pickled into one bytes object.
+
+    Dask sends a list of dicts item by item: it walks every row to size it
+    (``dask.sizeof``), pickles each one apart, and the client unpickles them one by one;
+    for 125 ``gm-example`` rows (~0.35 kB each) that was most of the per-point CPU of
+    the worker's and the client's event loops. One bytes object is sized and sent as
+    it is: one ``pickle.loads`` in the client.
+    """
+    return pickle.dumps(evaluate_chunk(tasks, point_fn), protocol=pickle.HIGHEST_PROTOCOL)
+
+
 class _Farm:
     """The Dask tasks of a sweep and the assembly of their results into rows.
 
@@ -152,7 +165,7 @@ class _Farm:
             homes = _homes(client, len(starts))
             for i, home in zip(starts, homes, strict=True):
                 chunk = budget_tasks[i:i + chunk_size]
-                f = client.submit(evaluate_chunk, chunk, point_fn, pure=False,
+                f = client.submit(_packed_chunk, chunk, point_fn, pure=False,
                                   workers=home, allow_other_workers=home is not None)
                 self.futures.append(f)
                 self.kind[f.key] = ('budget', chunk)
@@ -176,7 +189,7 @@ class _Farm:
         what, info = self.kind[future.key]
         if what == 'budget':
             try:
-                rows = future.result()
+                rows = pickle.loads(future.result())
             except Exception as exc:  # the task itself failed (a worker died, unpicklable)
                 rows = [{**_empty_row(t), 'status': 'failed', 'error': _failure(exc),
                          'host': 'unknown'} for t in info]
