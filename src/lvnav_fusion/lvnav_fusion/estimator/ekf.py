@@ -125,14 +125,16 @@ class NavigationEKF:
         return float(math.sqrt(max(self.P[i, i], 0.0)))
 
     def get_state(self) -> tuple:
-        """An opaque copy of the filter state, for :meth:`set_state` (reorder replays);
-        cheap: it does not propagate the covariance."""
-        return (self.x.copy(), self._P.copy(), self._pending_dt, self._pending_turn,
-                None if self._pending_x is None else self._pending_x.copy(),
+        """An opaque snapshot of the filter state, for :meth:`set_state` (reorder replays,
+        one per record); cheap: it does not propagate the covariance and copies nothing,
+        as this class replaces ``x`` and ``P`` on every change and never writes them in
+        place (so a snapshot's arrays stay as they were)."""
+        return (self.x, self._P, self._pending_dt, self._pending_turn, self._pending_x,
                 self._pending_noise)
 
     def set_state(self, state: tuple) -> None:
-        """Restore a state saved by :meth:`get_state`."""
+        """Restore a state saved by :meth:`get_state` (copies: a caller writing ``x`` in
+        place afterwards leaves the snapshot as it was)."""
         x, P, dt, turn, px, *noise = state      # (a 5-tuple: no extra gyro noise pending)
         noise = noise[0] if noise else 0.0
         self.x, self._P = x.copy(), P.copy()

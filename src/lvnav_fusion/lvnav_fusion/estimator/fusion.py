@@ -85,6 +85,7 @@ __all__ = ['KINDS', 'Estimate', 'FusionCore', 'Measurement', 'PushResult',
 #: The record kinds (the registry's, :data:`lvnav_fusion.sensors.RECORD_KINDS`).
 KINDS = sensors.RECORD_KINDS
 _DIM = {name: sensors.kind(name).dim for name in KINDS}
+_SPEC = sensors.KINDS             # kind name -> Kind (one dict lookup per record)
 #: States only position aiding observes: consider states while unaided (consider_states).
 _UNAIDED_CONSIDER = ('odo_sf_bias',)
 
@@ -111,10 +112,16 @@ class _Aux:
     aided_t: float | None = None           # stamp of the last accepted position record
     lockout: LockoutClock = field(default_factory=LockoutClock)   # recovery
 
-    def copy(self) -> _Aux:
-        """A shallow copy (much cheaper than ``copy.copy``)."""
+    def snapshot(self) -> dict[str, Any]:
+        """Its fields (a dict copy, the cheapest snapshot; the values are immutable or
+        replaced, never changed in place), for :meth:`restored`."""
+        return self.__dict__.copy()
+
+    @staticmethod
+    def restored(fields: Mapping[str, Any]) -> _Aux:
+        """A new bookkeeping with the fields of a :meth:`snapshot`."""
         new = _Aux.__new__(_Aux)
-        new.__dict__.update(self.__dict__)
+        new.__dict__.update(fields)
         return new
 
 
@@ -241,7 +248,7 @@ class FusionCore(StartUp, Reordering):
             if kind in self.lag_s:       # a lagging input's old record restarts nothing
                 return self._reject(kind, 'stale')
             return self._candidate(meas, now, 'stale')
-        if self.ahead(stamp):
+        if newest is not None and stamp > newest + self.reset_jump_s:     # ahead()
             return self._candidate(meas, now, 'future')
         if (kind, stamp) in self._held:
             return self._reject(kind, 'duplicate')
@@ -253,7 +260,7 @@ class FusionCore(StartUp, Reordering):
             result = self._apply_new(meas)
         else:
             result = self._insert_late(meas)
-        self._newest = max(stamp, newest if newest is not None else stamp)
+        self._newest = stamp if newest is None or stamp >= newest else newest
         self._trim()
         return result
 
@@ -286,7 +293,9 @@ class FusionCore(StartUp, Reordering):
         return out
 
     def _count(self, kind: str, result: PushResult, sign: int) -> None:
-        c = self.counts.setdefault(kind, {'accepted': 0, 'rejected': 0})
+        c = self.counts.get(kind)
+        if c is None:
+            c = self.counts[kind] = {'accepted': 0, 'rejected': 0}
         if result.accepted:
             c['accepted'] += sign
             if result.reason == 'reset':          # a position reset (recovery)
@@ -304,18 +313,19 @@ class FusionCore(StartUp, Reordering):
     # -- applying one record ---------------------------------------------------------------
     def _process(self, meas: Measurement) -> PushResult:
         aux = self._aux
-        kind = sensors.kind(meas.kind)
+        kind = _SPEC[meas.kind]       # (screened: a known kind)
+        stamp = meas.stamp
         if kind.exogenous:            # a sample covers the interval ending at its stamp
             aux.omega = float(meas.value[0])
-            aux.omega_psd = (float(meas.cov[0, 0]) * (meas.stamp - aux.omega_t)
+            aux.omega_psd = (float(meas.cov[0, 0]) * (stamp - aux.omega_t)
                              if meas.cov is not None and aux.omega_t is not None
-                             and meas.stamp > aux.omega_t else None)   # variance x interval
-            aux.omega_t = meas.stamp
-        if aux.initialized:
-            self.ekf.predict(aux.omega, meas.stamp - aux.t, aux.omega_psd)
-            aux.t = max(aux.t, meas.stamp)
-        if kind.exogenous:
+                             and stamp > aux.omega_t else None)   # variance x interval
+            aux.omega_t = stamp
             aux.rate_seen = True
+        if aux.initialized:
+            self.ekf.predict(aux.omega, stamp - aux.t, aux.omega_psd)
+            if stamp > aux.t:
+                aux.t = stamp
         if kind.note is not None:
             kind.note(self, meas)
         if kind.start_cov is None:                    # not a position record
@@ -336,7 +346,7 @@ class FusionCore(StartUp, Reordering):
         """A gated update with the record (the sensors' handlers call it); while unaided
         a non-position update leaves the consider states unchanged
         (:meth:`consider_states`)."""
-        consider = () if sensors.kind(meas.kind).start_cov is not None else (
+        consider = () if _SPEC[meas.kind].start_cov is not None else (
             self.consider_states(meas.stamp))
         rec = self.ekf.update(meas.kind, meas.value, meas.cov, stamp=meas.stamp,
                               consider=consider, **measure_kwargs)

@@ -120,12 +120,13 @@ class InputLimits:
 def check_record(meas: Measurement) -> str:
     """'' when the record is usable, else the rejection reason (its kind's own check
     last)."""
+    spec = sensors.kind(meas.kind)
     value = meas.value
-    if value.shape != (sensors.kind(meas.kind).dim,) or not all(math.isfinite(v) for v in value):
+    if value.shape != (spec.dim,) or not all(map(math.isfinite, value.tolist())):
         return 'invalid'
     cov = meas.cov
     if cov is not None:
-        m = sensors.kind(meas.kind).dim
+        m = spec.dim
         if cov.shape != (m, m) or not np.all(np.isfinite(cov)):
             return 'invalid'
         if m == 1:
@@ -137,5 +138,5 @@ def check_record(meas: Measurement) -> str:
                 return 'invalid'
             if not (a > 0.0 and a * d - b * c > 0.0):
                 return 'invalid'
-    check = sensors.kind(meas.kind).check
+    check = spec.check
     return check(value) if check is not None else ''

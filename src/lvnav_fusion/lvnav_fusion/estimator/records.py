@@ -6,7 +6,7 @@ them."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -58,9 +58,9 @@ class Estimate:
         return float(np.sqrt(max(self.P[i, i], 0.0)))
 
 
-@dataclass(frozen=True)
-class PushResult:
-    """What happened to one pushed record: ``accepted`` or the ``reason`` it was not."""
+class PushResult(NamedTuple):
+    """What happened to one pushed record: ``accepted`` or the ``reason`` it was not. (A
+    NamedTuple: immutable and cheap to make, one or two per record.)"""
 
     accepted: bool
     reason: str = ''

@@ -7,27 +7,28 @@ restart of the source). The rules are the fusion core's module docstring's ("Tim
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 from lvnav_fusion.estimator.records import Measurement, PushResult
-
-if TYPE_CHECKING:
-    from lvnav_fusion.estimator.fusion import _Aux
 
 __all__ = ['MAX_RESTART_HELD', 'Entry', 'Reordering']
 
 MAX_RESTART_HELD = 10_000   # restart candidates held at most (a flood of bad stamps)
 
 
-@dataclass
+_PENDING = PushResult(False, 'pending')      # (immutable: one for every entry)
+
+
+@dataclass(slots=True)
 class Entry:
-    """One applied record with the filter state just before it (for a replay)."""
+    """One applied record with the filter state just before it (for a replay): the
+    EKF's snapshot shares its arrays (``NavigationEKF.get_state``: no copies), ``aux``
+    is the bookkeeping's ``_Aux.snapshot``."""
 
     meas: Measurement
     state: tuple
-    aux: _Aux
-    result: PushResult = field(default_factory=lambda: PushResult(False, 'pending'))
+    aux: dict
+    result: PushResult = _PENDING
 
 
 class Reordering:
@@ -76,11 +77,11 @@ class Reordering:
         return result
 
     def _snapshot(self, meas: Measurement) -> Entry:
-        return Entry(meas, self.ekf.get_state(), self._aux.copy())
+        return Entry(meas, self.ekf.get_state(), self._aux.snapshot())
 
     def _restore(self, entry: Entry) -> None:
         self.ekf.set_state(entry.state)
-        self._aux = entry.aux.copy()
+        self._aux = self._aux.restored(entry.aux)
 
     def _apply_new(self, meas: Measurement) -> PushResult:
         entry = self._snapshot(meas)
