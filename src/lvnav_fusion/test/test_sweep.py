@@ -333,3 +333,21 @@ def test_bundled_example_sweeps_are_valid(name):
     path = resources.files('lvnav_fusion').joinpath('config', 'sweeps', f'{name}.yaml')
     spec = load_sweep(path)
     assert len(grid(spec)) == {'gm-example': 12, 'sensor-selection': 54, 'five-axes': 48}[name]
+
+
+def test_the_output_reuses_a_journalled_rows_text_only_while_the_row_is_unchanged():
+    """A row is JSON-encoded once (for the journal); the output takes that text only
+    while the row's ``index`` and ``cost`` are those it was journalled with."""
+    from lvnav_fusion.sweep.driver import _row_texts
+    from lvnav_fusion.sweep.output import report_json
+
+    rows = [{'id': 'a', 'index': 0, 'cost': 1.0}, {'id': 'b', 'index': 1, 'cost': 2},
+            {'id': 'c', 'index': 2, 'cost': None}, {'id': 'd', 'index': 3, 'cost': None}]
+    encoded = {r['id']: (json.dumps(r), r['index'], r['cost']) for r in rows[:3]}
+    rows[0]['index'] = 5          # a new place in the grid
+    rows[1]['cost'] = 2.0         # equal, but written differently
+    texts = _row_texts(rows, encoded)
+    assert texts == [None, None, json.dumps(rows[2]), None]
+    report = {'format': 1, 'rows': rows}
+    assert report_json(report, texts) == report_json(report)
+    assert [r['index'] for r in json.loads(report_json(report, texts))['rows']] == [5, 1, 2, 3]

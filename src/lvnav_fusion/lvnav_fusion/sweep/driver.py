@@ -52,6 +52,21 @@ def _report(spec: SweepSpec, points: Sequence[Point], rows_by_id: Mapping[str, d
     }
 
 
+def _row_texts(rows: Sequence[Mapping[str, Any]],
+               encoded: Mapping[str, tuple[str, Any, Any]]) -> list[str | None]:
+    """Each row's JSON from the journal when the row still has the ``index`` and ``cost``
+    it was journalled with (the same values and types; nothing else changes a row after
+    :func:`_collect`); None: encode it again."""
+    texts: list[str | None] = []
+    for row in rows:
+        entry = encoded.get(row['id'])
+        same = (entry is not None and type(entry[1]) is type(row['index'])
+                and entry[1] == row['index'] and type(entry[2]) is type(row['cost'])
+                and entry[2] == row['cost'])
+        texts.append(entry[0] if same else None)
+    return texts
+
+
 @dataclass
 class SweepOutcome:
     """What :func:`run_sweep` did."""
@@ -76,18 +91,26 @@ def _done_rows(spec: SweepSpec, out: Path, points: Sequence[Point], retry_failed
 
 
 def _collect(spec: SweepSpec, farm: _Farm, done: dict[str, dict[str, Any]], journal: Path,
-             bar) -> int:
-    """Wait for the farm's tasks; journal and keep each finished row. Returns the count."""
+             bar, encoded: dict[str, tuple[str, Any, Any]]) -> int:
+    """Wait for the farm's tasks; journal and keep each finished row. Returns the count.
+
+    ``encoded``: each journalled row's JSON with the ``index`` and ``cost`` it was
+    written with, for the output (:func:`_row_texts`: a row is encoded once).
+    """
     from distributed import as_completed
 
     computed = 0
     with open_journal(journal) as jf:
         for future in as_completed(farm.futures):
             rows = farm.collect(future)
+            lines = []
             for row in rows:
                 row['cost'] = point_cost(spec, row['point'])
-                jf.write(json.dumps(row) + '\n')
+                text = json.dumps(row)
+                lines.append(text + '\n')
+                encoded[row['id']] = (text, row['index'], row['cost'])
                 done[row['id']] = row
+            jf.write(''.join(lines))
             jf.flush()
             computed += len(rows)
             bar.update(len(rows))
@@ -96,7 +119,8 @@ def _collect(spec: SweepSpec, farm: _Farm, done: dict[str, dict[str, Any]], jour
 
 def _compute(spec: SweepSpec, todo: Sequence[Point], done: dict[str, dict[str, Any]],
              journal: Path, client, run_info: dict[str, Any], *, chunk_size: int | None,
-             progress: bool, n_points: int, point_fn, log) -> tuple[int, bool]:
+             progress: bool, n_points: int, point_fn, log,
+             encoded: dict[str, tuple[str, Any, Any]]) -> tuple[int, bool]:
     """Farm ``todo`` out on ``client``; ``(computed, interrupted)``."""
     from tqdm import tqdm
 
@@ -109,7 +133,7 @@ def _compute(spec: SweepSpec, todo: Sequence[Point], done: dict[str, dict[str, A
     bar = tqdm(total=n_points, initial=before, unit='point', desc='sweep',
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
     try:
-        return _collect(spec, farm, done, journal, bar), False
+        return _collect(spec, farm, done, journal, bar, encoded), False
     except KeyboardInterrupt:
         computed = len(done) - before
         log(f'sweep: interrupted; {computed} point(s) of this run kept, '
@@ -154,6 +178,7 @@ def run_sweep(spec: SweepSpec, out_json: str | os.PathLike, *, csv_path: str | N
     journal = journal_path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     computed, interrupted = 0, False
+    encoded: dict[str, tuple[str, Any, Any]] = {}
     if todo:
         cluster = None
         own = client is None
@@ -162,7 +187,8 @@ def run_sweep(spec: SweepSpec, out_json: str | os.PathLike, *, csv_path: str | N
         try:
             computed, interrupted = _compute(
                 spec, todo, done, journal, client, run_info, chunk_size=chunk_size,
-                progress=progress, n_points=len(points), point_fn=point_fn, log=log)
+                progress=progress, n_points=len(points), point_fn=point_fn, log=log,
+                encoded=encoded)
         finally:
             if own:
                 _close(client, cluster)
@@ -170,7 +196,7 @@ def run_sweep(spec: SweepSpec, out_json: str | os.PathLike, *, csv_path: str | N
     run_info.update(computed=computed, wall_s=wall, interrupted=interrupted)
     complete = not interrupted and all(p.id in done for p in points)
     report = _report(spec, points, done, runs, complete)
-    _write_atomic(out, report_json(report))
+    _write_atomic(out, report_json(report, _row_texts(report['rows'], encoded)))
     journal.unlink(missing_ok=True)
     if csv_path:
         _write_atomic(Path(csv_path), to_csv(spec, report['rows']))

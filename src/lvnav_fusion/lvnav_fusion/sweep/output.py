@@ -16,16 +16,23 @@ __all__ = ['journal_path', 'open_journal', 'read_existing', 'report_json', 'to_c
            'write_parquet']
 
 
-def report_json(report: Mapping[str, Any]) -> str:
+def report_json(report: Mapping[str, Any],
+                texts: Sequence[str | None] | None = None) -> str:
     """The sweep's JSON text: its fields indented, each row on one line (JSON's C encoder
-    writes a row; the indenting encoder is pure Python, 0.3 ms a gm-example row)."""
+    writes a row; the indenting encoder is pure Python, 0.3 ms a gm-example row).
+
+    ``texts``: per row, its ``json.dumps`` text already made (the journal's line), or
+    None to encode it here.
+    """
     head = {k: v for k, v in report.items() if k != 'rows'}
     text = json.dumps({**head, 'rows': []}, indent=1)
     rows = report.get('rows') or []
     if not rows:
         return text + '\n'
     assert text.endswith('"rows": []\n}')
-    body = ',\n'.join('  ' + json.dumps(row) for row in rows)
+    texts = texts if texts is not None else [None] * len(rows)
+    body = ',\n'.join('  ' + (t if t is not None else json.dumps(row))
+                       for row, t in zip(rows, texts, strict=True))
     return text[:-len('[]\n}')] + '[\n' + body + '\n ]\n}\n'
 
 
