@@ -189,6 +189,12 @@ def _aim(p99_ms: float, relay_p99_ms: float | None) -> str:
     return f'aim <= 1.5x relay ({1.5 * relay_p99_ms:.3g} ms) {met}; {two} 2 ms'
 
 
+def _ms(value: float, baseline: float | None, what: str) -> dict:
+    """A row in ms; ``ratio`` value / baseline when there is one."""
+    return {'value': value, 'unit': 'ms', 'baseline': baseline,
+            'ratio': value / baseline if baseline else None, 'what': what}
+
+
 def run() -> dict[str, dict]:
     """The latency benchmarks (see the module docstring)."""
     out: dict[str, dict] = {}
@@ -196,56 +202,40 @@ def run() -> dict[str, dict]:
     lat = _node_latency()
     tf_off = _node_latency(node_args=('-p', 'publish_tf:=false'))
     if floor is not None:
-        out['latency_floor_relay_p50'] = {
-            'value': floor['p50'], 'unit': 'ms', 'baseline': None, 'ratio': None,
-            'what': 'the same probe against bench/latency_relay.py (answers, no filter)'}
-        out['latency_floor_relay_p99'] = {
-            'value': floor['p99'], 'unit': 'ms', 'baseline': None, 'ratio': None,
-            'what': 'p99 of the same: two DDS hops, rclpy and the executors here'}
+        out['latency_floor_relay_p50'] = _ms(
+            floor['p50'], None,
+            'the same probe against bench/latency_relay.py (answers, no filter)')
+        out['latency_floor_relay_p99'] = _ms(
+            floor['p99'], None, 'p99 of the same: two DDS hops, rclpy and the executors here')
+    base50 = floor['p50'] if floor else None
+    base99 = floor['p99'] if floor else None
     if lat is not None:
-        base50 = floor['p50'] if floor else None
-        out['ekf_node_latency_p50'] = {
-            'value': lat['p50'], 'unit': 'ms', 'baseline': base50,
-            'ratio': lat['p50'] / base50 if base50 else None,
-            'what': f"gyro 50 Hz publish -> estimate received ({lat['n']:.0f} samples); "
-                    'baseline = the relay'}
-        base99 = floor['p99'] if floor else None
-        out['ekf_node_latency_p99'] = {
-            'value': lat['p99'], 'unit': 'ms', 'baseline': base99,
-            'ratio': lat['p99'] / base99 if base99 else None,
-            'what': f'p99 of the same; baseline = the relay p99; {_aim(lat["p99"], base99)}'}
-        out['ekf_node_latency_p99_fix_stamps'] = {
-            'value': lat['p99_fix'], 'unit': 'ms', 'baseline': base99,
-            'ratio': lat['p99_fix'] / base99 if base99 else None,
-            'what': f"p99 over the {lat['n_fix']:.0f} stamps with a fix, heading and count; "
-                    'baseline = the relay p99'}
+        out['ekf_node_latency_p50'] = _ms(
+            lat['p50'], base50, f"gyro 50 Hz publish -> estimate received ({lat['n']:.0f} "
+            'samples); baseline = the relay')
+        out['ekf_node_latency_p99'] = _ms(
+            lat['p99'], base99,
+            f'p99 of the same; baseline = the relay p99; {_aim(lat["p99"], base99)}')
+        out['ekf_node_latency_p99_fix_stamps'] = _ms(
+            lat['p99_fix'], base99, f"p99 over the {lat['n_fix']:.0f} stamps with a fix, "
+            'heading and count; baseline = the relay p99')
         for q in ('p50', 'p99'):
             if f'node_latency_{q}_ms' in lat:
-                v = lat[f'node_latency_{q}_ms']
-                out[f'ekf_node_callback_{q}'] = {
-                    'value': v, 'unit': 'ms', 'baseline': None, 'ratio': None,
-                    'what': "the node's own figure (/diagnostics): callback entry -> "
-                            'estimate and /tf published'}
+                out[f'ekf_node_callback_{q}'] = _ms(
+                    lat[f'node_latency_{q}_ms'], None, "the node's own figure (/diagnostics): "
+                    'callback entry -> estimate and /tf published')
     if lat is not None and 'tf_p50' in lat:
-        base50 = floor['p50'] if floor else None
-        out['ekf_node_tf_latency_p50'] = {
-            'value': lat['tf_p50'], 'unit': 'ms', 'baseline': base50,
-            'ratio': lat['tf_p50'] / base50 if base50 else None,
-            'what': f"gyro publish -> /tf of that stamp received ({lat['tf_n']:.0f}); "
-                    'baseline = the relay'}
-        base99 = floor['p99'] if floor else None
-        out['ekf_node_tf_latency_p99'] = {
-            'value': lat['tf_p99'], 'unit': 'ms', 'baseline': base99,
-            'ratio': lat['tf_p99'] / base99 if base99 else None,
-            'what': f'p99 of the same; baseline = the relay p99; {_aim(lat["tf_p99"], base99)}'}
+        out['ekf_node_tf_latency_p50'] = _ms(
+            lat['tf_p50'], base50, f"gyro publish -> /tf of that stamp received "
+            f"({lat['tf_n']:.0f}); baseline = the relay")
+        out['ekf_node_tf_latency_p99'] = _ms(
+            lat['tf_p99'], base99,
+            f'p99 of the same; baseline = the relay p99; {_aim(lat["tf_p99"], base99)}')
     if tf_off is not None:
         for q in ('p50', 'p99'):
-            base = lat[q] if lat else None
-            out[f'ekf_node_latency_{q}_tf_off'] = {
-                'value': tf_off[q], 'unit': 'ms', 'baseline': base,
-                'ratio': tf_off[q] / base if base else None,
-                'what': f'{q} of the odometry latency with publish_tf:=false; baseline = '
-                        'the same with TF on'}
+            out[f'ekf_node_latency_{q}_tf_off'] = _ms(
+                tf_off[q], lat[q] if lat else None, f'{q} of the odometry latency with '
+                'publish_tf:=false; baseline = the same with TF on')
     out['latency_load_average'] = {
         'value': os.getloadavg()[0], 'unit': '', 'baseline': None, 'ratio': None,
         'what': '1-minute load average at the end (2 cores): the load behind the figures'}
