@@ -155,13 +155,7 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
         for i in range(n):
             for j in range(n):
                 Q[i, j] += noise * (B[i] * B[j])
-    T = np.zeros((n, n))                         # Phi P, skipping Phi's zeros
-    for i in range(n):
-        for k in range(n):
-            f = Phi[i, k]
-            if f != 0.0:
-                for j in range(n):
-                    T[i, j] += f * P[k, j]
+    T = _times(Phi, P)
     for i in range(n):                           # (Phi P) Phi^T + Q, one triangle
         for j in range(i, n):
             s = 0.0
@@ -298,6 +292,19 @@ def _residual(x: np.ndarray, H: np.ndarray, z: np.ndarray, h: np.ndarray, angula
 
 
 @_compiled
+def _times(A: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``A M``, skipping ``A``'s zeros (``Phi``, ``H``: sparse)."""
+    out = np.zeros((A.shape[0], M.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            f = A[i, k]
+            if f != 0.0:
+                for j in range(M.shape[1]):
+                    out[i, j] += f * M[k, j]
+    return out
+
+
+@_compiled
 def _times_HT(M: np.ndarray, H: np.ndarray) -> np.ndarray:
     """``M H^T`` (n, m), skipping ``H``'s zeros."""
     n, m = M.shape[0], H.shape[0]
@@ -318,13 +325,7 @@ def _joseph(P: np.ndarray, H: np.ndarray, R: np.ndarray, K: np.ndarray,
     triangle computed, the products distributed over ``I - K H`` (m << n, H sparse):
     ``A P = P - K (H P)``, ``(A P) A^T = A P - (A P H^T) K^T``; ``R``'s symmetric part."""
     n, m = P.shape[0], H.shape[0]
-    HP = np.zeros((m, n))
-    for r in range(m):
-        for k in range(n):
-            f = H[r, k]
-            if f != 0.0:
-                for j in range(n):
-                    HP[r, j] += f * P[k, j]
+    HP = _times(H, P)
     AP = P.copy()
     for i in range(n):
         for r in range(m):
