@@ -41,8 +41,9 @@ $(IFACE_STAMP): $(VENV_STAMP) tools/build_ifaces.sh $(IFACE_SRC)
 $(BUILD_STAMP): $(VENV_STAMP) $(IFACE_STAMP) $(PKG_META) $(PKG_DATA)
 	$(ENV) cd ros_ws && colcon --log-base log build --symlink-install \
 	    --event-handlers console_cohesion- summary+ 
-	$(ENV) $(VENV)/bin/python -c "from lvnav_fusion.estimator.ekf_kernels import warm; warm()"  # numba's disk cache (docs/fusion.md)
-	$(ENV) $(VENV)/bin/python -c "from lvnav_fusion.analysis.sensitivity.kernels import warm; warm()"  # the budget's kernels (docs/budget.md)
+	# numba's disk cache of the EKF's and the budget's kernels (docs/fusion.md, docs/budget.md)
+	$(ENV) $(VENV)/bin/python -c "from lvnav_fusion.estimator import ekf_kernels; \
+	    from lvnav_fusion.analysis.sensitivity import kernels; ekf_kernels.warm(); kernels.warm()"
 	printf '#!/usr/bin/env bash\n# lvnav command (written by make): the ROS environment, then the CLI.\nsource "%s/tools/ros_env.sh"\nexec "%s/$(VENV)/bin/python" -m lvnav_sim.cli "$$@"\n' \
 	    "$(CURDIR)" "$(CURDIR)" > $(VENV)/bin/lvnav
 	chmod +x $(VENV)/bin/lvnav
