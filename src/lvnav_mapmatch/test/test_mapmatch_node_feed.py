@@ -57,18 +57,19 @@ def _feed(ros_context, log, map_file, datum, msgs, params) -> Probe:
     return probe
 
 
-def _run(ros_context, tmp_path, oakland_map, params):
-    """Odometry every 0.1 s along a real road, each stamp twice (as ekf_node publishes
-    after each input); returns the probe (poses, ways, diagnostics) and the number of
-    stamps."""
+def _run(ros_context, tmp_path, oakland_map, params, t0_s=T0_S, keep=lambda k: True):
+    """Odometry every 0.1 s along a real road from stamp ``t0_s``, each stamp twice (as
+    ekf_node publishes after each input), the stamps ``k`` with ``keep(k)`` only; returns
+    the probe (poses, ways, diagnostics) and the number of stamps sent."""
     rng = np.random.default_rng(11)
     drive = drive_route(random_route(oakland_map, rng, 400.0), 10.0, 0.1)
-    msgs = [_odometry(drive.t[k] + T0_S, *(drive.xy[k] + [1.0, -1.0]), drive.heading_rad[k],
-                      10.0) for k in range(len(drive.t)) for _ in range(2)]
+    sent = [k for k in range(len(drive.t)) if keep(k)]
+    msgs = [_odometry(drive.t[k] + t0_s, *(drive.xy[k] + [1.0, -1.0]), drive.heading_rad[k],
+                      10.0) for k in sent for _ in range(2)]
     d = oakland_map.datum
     probe = _feed(ros_context, tmp_path / 'node.log', OAKLAND_PATH, (d.lat_deg, d.lon_deg),
                   msgs, params)
-    return probe, len(drive.t)
+    return probe, len(sent)
 
 
 def test_match_period_s_takes_one_estimate_per_period(ros_context, tmp_path, oakland_map):
@@ -78,6 +79,24 @@ def test_match_period_s_takes_one_estimate_per_period(ros_context, tmp_path, oak
     assert int(probe.diag['skipped']) == 2 * n - accepted
     stamps = [p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in probe.poses]
     assert len(stamps) > 20 and np.min(np.diff(stamps)) >= 0.5 - 1e-6
+
+
+def test_the_estimates_taken_are_the_first_of_each_period_of_a_grid_from_stamp_0(
+        ros_context, tmp_path, oakland_map):
+    """The first estimate stamped in each 0.5 s of a grid from stamp 0 is taken: a stream
+    starting 0.2 s into a period, and missing the first stamp of two periods (as when a
+    burst loses messages), is taken at the grid's stamps again right after, not 0.2 s or
+    one lost message out of phase for the rest of the drive."""
+    lost = {13, 38}                           # stamps t0_s + 1.3 s and + 3.8 s: 101.5, 104.0
+    probe, _ = _run(ros_context, tmp_path, oakland_map, ['-p', 'match_period_s:=0.5'],
+                    t0_s=T0_S + 0.2, keep=lambda k: k not in lost)
+    ds = np.array([round((p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec - T0_S) * 10)
+                   for p in probe.poses])      # deciseconds from T0_S
+    assert len(ds) > 20
+    first_sent = {2: 2, 15: 16, 40: 41}       # a period's first stamp when not 5 j
+    expected = [first_sent.get(5 * (d // 5), 5 * (d // 5)) for d in ds]
+    assert ds.tolist() == expected, ds[:12]
+    assert 41 in ds                            # a period missing its first stamp was seen
 
 
 def test_only_matches_at_min_confidence_are_published(ros_context, tmp_path, oakland_map):

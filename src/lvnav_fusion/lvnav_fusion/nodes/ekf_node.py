@@ -169,7 +169,10 @@ class EkfNode(Node):
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
 
-        self.odom_pub = self.create_publisher(Odometry, ODOMETRY_TOPIC, 10)
+        # as deep as the inputs: a subscriber (mapmatch_node) that stalls through a burst
+        # of estimates (25 a data second) must not lose them from the writer's history
+        self.odom_pub = self.create_publisher(Odometry, ODOMETRY_TOPIC, QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.errors_pub = self.create_publisher(DiagnosticArray, SENSOR_ERRORS_TOPIC, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.tf_pub = self.fix_pub = None

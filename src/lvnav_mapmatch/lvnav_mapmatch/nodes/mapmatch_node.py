@@ -17,9 +17,11 @@ Parameters: ``map_file`` (OSM XML, GeoJSON or osmnx GraphML),
 centre, which must then equal the fusion's datum), ``max_segment_length_m``,
 ``frame_id``, ``marker_radius_m``, ``marker_period_s``, ``queue_depth`` (the
 subscription's keep-last depth: a burst that fits is not lost), ``match_period_s`` (data
-seconds: an estimate less than this after the last one taken is skipped, counted
-``skipped``; ``ekf_node`` publishes after every input, 20-30 per second of data, more
-than a matcher at 10x real time keeps up with; 0: every one), ``min_confidence``. On
+seconds: the first estimate stamped in each period of a grid from stamp 0 is taken, the
+others in that period are skipped, counted ``skipped``: which estimates are taken does not
+depend on which came first or were lost; ``ekf_node`` publishes after every input, 20-30
+per second of data, more than a matcher at 10x real time keeps up with; 0: every one),
+``min_confidence``. On
 ``/diagnostics`` also ``pose_lag_p50_s``/``p90``/``p99`` (last 1000 poses) and
 ``pose_lag_max_s``: the node clock at publishing minus the pose's stamp (on sim time:
 how far behind the simulation the pose comes). Every
@@ -170,6 +172,14 @@ class MapMatchNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _period_of(self, t: float) -> float:
+        """The ``match_period_s`` bin of stamp ``t`` (a grid from stamp 0, so the
+        estimates taken do not depend on which messages were lost or came first; NaN
+        when thinning is off: no two bins equal)."""
+        if self.match_period_s <= 0.0 or not math.isfinite(t):
+            return math.nan
+        return float(round(t * 1e9) // round(self.match_period_s * 1e9))
+
     def on_odometry(self, data: bytes, info: dict) -> None:
         """One serialized odometry message and its rclpy message info (two parameters, no
         default: rclpy passes the info only to a callback that needs two arguments)."""
@@ -182,7 +192,7 @@ class MapMatchNode(Node):
             self._reject('no_map', self.map_error)
             return
         t = _cdr_stamp_s(data)
-        if self.taken_t <= t < self.taken_t + self.match_period_s:
+        if self.taken_t <= t and self._period_of(t) == self._period_of(self.taken_t):
             self.skipped += 1               # thinned out, not a rejection
             return
         try:
