@@ -162,7 +162,9 @@ def compare(bag: Path, open_bag: Path, cfg: Any) -> dict[str, Any]:
     matched, _ = _errors(truth['odometry'], live['poses'])
     fed = len(live['ways'].t)
     out = {'open_loop': metrics(truth, replay), 'closed_loop': metrics(truth, live),
-           'matched_cross_track_rms_m': _rms(matched), 'fed_poses': fed,
+           'matched_cross_track_rms_m': _rms(matched),
+           'matched_declared_cross_track_rms_m': _rms(declared_cross_sigma(bag)),
+           'fed_poses': fed,
            'wrong_road_fed': wrong_road(truth['odometry'], live['ways'], roadmap),
            'wrong_road_tolerance_m': WRONG_ROAD_TOL_M, 'matcher': matcher_diagnostics(bag)}
     for name, track in (('open_loop', replay), ('closed_loop', live)):
@@ -182,6 +184,19 @@ def _at(track: Series, t: np.ndarray) -> Series:
     t = t[(t >= track.t[0]) & (t <= track.t[-1])] if len(track.t) else t[:0]
     return Series(t, np.column_stack([np.interp(t, track.t, track.v[:, 0]),
                                       np.interp(t, track.t, track.v[:, 1])]))
+
+
+def declared_cross_sigma(bag_path: Path) -> np.ndarray:
+    """The cross-track standard deviation (m) each fed pose declares: the square root of
+    its 2x2 position covariance's smaller eigenvalue (tight across the road)."""
+    from lvnav_sim.bagio import BagReader
+
+    out = []
+    with BagReader(bag_path) as bag:
+        for mm in bag.messages(topics=['/lvnav/mapmatch/pose']):
+            c = np.asarray(bag.deserialize(mm.data, mm.msgtype).pose.covariance).reshape(6, 6)
+            out.append(math.sqrt(max(float(np.linalg.eigvalsh(c[:2, :2])[0]), 0.0)))
+    return np.asarray(out)
 
 
 def matcher_diagnostics(bag_path: Path) -> dict[str, str]:
@@ -214,7 +229,9 @@ def markdown(c: dict[str, Any]) -> str:
         f'| heading RMS, deg | {_f(o["heading_rms_deg"])} | {_f(k["heading_rms_deg"])} |',
         f'| gyro bias error RMS, deg/h | {_f(o["gyro_bias_error_rms_deg_h"])} | '
         f'{_f(k["gyro_bias_error_rms_deg_h"])} |', '',
-        f'Matched cross-track RMS {_f(c["matched_cross_track_rms_m"])} m; fused / matched '
+        f'Matched cross-track RMS {_f(c["matched_cross_track_rms_m"])} m (the poses '
+        f'declare {_f(c["matched_declared_cross_track_rms_m"])} m RMS across the road); '
+        f'fused / matched '
         f'{c["fused_over_matched_at_matches"]:.2f} at the fed matches (acceptance <= '
         f'{ACCEPT_FACTOR}: {"met" if c["accepted"] else "NOT met"}), '
         f'{c["fused_over_matched"]:.2f} over the whole drive (start-up before the first '
