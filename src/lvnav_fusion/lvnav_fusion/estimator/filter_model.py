@@ -40,9 +40,10 @@ one sample per filter period ``T``, enters as the input noise ``B psi``: varianc
 
 Every Gauss-Markov / random-walk model is an ``lvnav_sim.processes`` object (one
 definition of each model: ``F``, ``G``, ``psd``), discretized exactly for any ``dt``
-(:mod:`lvnav_fusion.estimator.discretize`), so real-world stamp jitter needs no cache;
-a rotation by the heading gives the exact ``Phi``/``Q`` of the model linearized at
-``(V, theta_mid)`` for any speed and heading.
+in closed form (:mod:`lvnav_fusion.estimator.discretize`), and a rotation by the heading
+(a gather, :mod:`lvnav_fusion.estimator.transition_basis`) gives the exact ``Phi``/``Q``
+of the model linearized at ``(V, theta_mid)`` for any speed and heading: a step not seen
+yet (real-world stamp jitter) costs tens of microseconds.
 
 Measurements: ``h(x)`` and ``H`` of a kind from :meth:`FilterModel.measure`, its
 default covariance from :meth:`FilterModel.default_R`: lookups of the kind's sensor
@@ -82,13 +83,9 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion import sensors
-from lvnav_fusion.estimator.discretize import (
-    KinematicDiscrete,
-    discretize_block,
-    kinematic_discrete,
-)
 from lvnav_fusion.estimator.ekf_kernels import propagate_mean, transition_weights
 from lvnav_fusion.estimator.state import KINEMATIC_STATES, POSITION, State
+from lvnav_fusion.estimator.transition_basis import TransitionBasis
 from lvnav_fusion.sensors import gps, odometer
 from lvnav_fusion.sensors.gyro import gyro_rate_from_volts, nominal_gyro_scale_factor
 from lvnav_fusion.sensors.map_matching import cross_track_covariance
@@ -169,7 +166,9 @@ class FilterModel:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'index', {n: i for i, n in enumerate(self.names)})
-        object.__setattr__(self, '_cache', {})
+        object.__setattr__(self, '_basis', TransitionBasis(
+            self.n, self.tau_a, float(self.accel.G[0, 0]), float(self.gyro_bias.G[0, 0]),
+            self.gyro_noise_rms_per_period**2 * self.period_s, self.blocks))
         ops: list[tuple[int, int, Any]] = []
 
         def compile_ops(proc: ErrorProcess, start: int) -> None:
@@ -268,44 +267,22 @@ class FilterModel:
                                         @ xs[i:i + proc.n_states])
         return out
 
-    def _kin(self, dt: float) -> KinematicDiscrete:
-        return kinematic_discrete(dt, self.tau_a, float(self.accel.G[0, 0]),
-                                   float(self.gyro_bias.G[0, 0]))
-
     def gyro_sample_variance(self, dt: float) -> float:
         """Variance of one gyro rate sample held ``dt`` s, (rad/s)^2 (same psd any rate)."""
         return self.gyro_noise_rms_per_period**2 * self.period_s / dt
 
     def _error_discrete(self, dt: float) -> tuple[np.ndarray, ...]:
         """Full-size pieces of ``Phi``, ``Q``, ``B`` over ``dt`` in the local frame, split
-        by powers of ``V`` (cached per dt): ``Phi = P0 + V P1``,
-        ``Q = Q0 + V Q1 + V^2 Q2`` (gyro input noise included), ``B = b0 + V b1``."""
-        cache = self._cache
-        hit = cache.get(dt)
-        if hit is None:
-            n = self.n
-            kd = self._kin(dt)
-            g = self.gyro_sample_variance(dt)          # + g b b^T, b = b0 + V b1
-            P0, P1 = np.zeros((n, n)), np.zeros((n, n))
-            Q0, Q1, Q2 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
-            b0, b1 = np.zeros(n), np.zeros(n)
-            P0[:6, :6], P1[:6, :6] = kd.P0, kd.P1
-            Q0[:6, :6] = kd.Q0 + g * kd.bb00
-            Q1[:6, :6] = kd.Q1 + g * kd.bb01
-            Q2[:6, :6] = kd.Q2 + g * kd.bb11
-            b0[:6], b1[:6] = kd.b0, kd.b1
-            for sl, proc in self.blocks:
-                P0[sl, sl], Q0[sl, sl] = discretize_block(proc, dt)
-            if len(cache) > 4096:
-                cache.clear()
-            hit = cache[dt] = (P0, P1, Q0, Q1, Q2, b0, b1)
-        return hit
+        by powers of ``V``: ``Phi = P0 + V P1``, ``Q = Q0 + V Q1 + V^2 Q2`` (gyro input
+        noise included), ``B = b0 + V b1`` (closed forms: ``TransitionBasis.local``)."""
+        M, b = self._basis.local(dt)
+        return (*M, *b)
 
     def transition(self, x: np.ndarray, omega_meas: float,
                    dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(Phi, Q, B)`` of the model linearized at ``x`` over ``dt`` s.
 
-        Exact (Van Loan) for the model with the mean speed over the step and the mid-step
+        Exact (equal to Van Loan) for the model with the mean speed over the step and the mid-step
         heading held; ``Q`` includes the gyro input noise ``B sigma^2(dt) B^T``.
         """
         return self.transition_at(*self.transition_point(x, omega_meas, dt), dt)
@@ -339,34 +316,10 @@ class FilterModel:
 
     def _rotation_basis(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pieces of :meth:`_error_discrete` rotated to the global frame, as bases in
-        ``(1, s, c, s^2, s c, c^2)`` of the mid-step heading (cached per dt).
-
-        The rotation is ``T~ = D + s E1 + c E2`` (``D`` the identity without the position
-        block, ``E1 = diag(1, -1)``, ``E2 = [[0, 1], [1, 0]]`` on it), so ``T~ M T~ = D M D
-        + s (E1 M D + D M E1) + c (E2 M D + D M E2) + s^2 E1 M E1 + s c (E1 M E2 + E2 M E1)
-        + c^2 E2 M E2``: ``Phi``, ``Q`` and ``B`` are then one product each of their basis
-        with the coefficients (times powers of ``V``), instead of rotating rows and columns.
-        """
-        key = ('rotated', dt)
-        hit = self._cache.get(key)
-        if hit is None:
-            n = self.n
-            D, E1, E2 = np.eye(n), np.zeros((n, n)), np.zeros((n, n))
-            D[0, 0] = D[1, 1] = 0.0
-            E1[0, 0], E1[1, 1] = 1.0, -1.0
-            E2[0, 1] = E2[1, 0] = 1.0
-
-            def terms(M: np.ndarray) -> list[np.ndarray]:
-                return [D @ M @ D, E1 @ M @ D + D @ M @ E1, E2 @ M @ D + D @ M @ E2,
-                        E1 @ M @ E1, E1 @ M @ E2 + E2 @ M @ E1, E2 @ M @ E2]
-
-            P0, P1, Q0, Q1, Q2, b0, b1 = self._error_discrete(dt)
-            flat = [t.reshape(-1) for M in (P0, P1) for t in terms(M)]
-            phi_b = np.array(flat)
-            q_b = np.array([t.reshape(-1) for M in (Q0, Q1, Q2) for t in terms(M)])
-            b_b = np.array([D @ b0, E1 @ b0, E2 @ b0, D @ b1, E1 @ b1, E2 @ b1])
-            hit = self._cache[key] = (phi_b, q_b, b_b)
-        return hit
+        ``(1, s, c, s^2, s c, c^2)`` of the mid-step heading: ``Phi``, ``Q`` and ``B`` are
+        one product each of their basis with the coefficients (times powers of ``V``)
+        (``TransitionBasis.rotated``: the rotation a gather, the last steps kept)."""
+        return self._basis.rotated(dt)
 
     # -- measurement models: lookups of the kind's sensor module ---------------------------
     def measure(self, sensor: str, x: np.ndarray, **kwargs: Any) -> tuple[np.ndarray, np.ndarray]:

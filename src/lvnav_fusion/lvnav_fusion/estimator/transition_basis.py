@@ -1,0 +1,189 @@
+"""The filter's discrete transition over any ``dt`` as bases in the heading (Abbott 1997,
+Eq. 5.3-5.16 discretized; the ``Phi_f,k``, ``Q_f,k``, ``B_k`` of Eq. 2.49 and 2.10).
+
+:class:`TransitionBasis` holds one state layout (the kinematic block, then the error
+blocks) and gives, for a step ``dt``:
+
+- :meth:`~TransitionBasis.local`: the full-size local-frame pieces ``Phi = P0 + V P1``,
+  ``Q = Q0 + V Q1 + V^2 Q2`` (gyro input noise included), ``B = b0 + V b1``, placed by
+  one scatter of the closed-form entries (:mod:`lvnav_fusion.estimator.discretize`);
+- :meth:`~TransitionBasis.rotated`: those pieces rotated to the global frame as bases in
+  ``(1, s, c, s^2, s c, c^2)`` of the mid-step heading (what
+  ``FilterModel._rotation_basis`` returns and ``ekf_kernels.covariance_step`` reads).
+
+The rotation is ``T~ = D + s E1 + c E2`` (``D`` the identity without the position block,
+``E1 = diag(1, -1)``, ``E2 = [[0, 1], [1, 0]]`` on it), so ``T~ M T~ = D M D + s (E1 M D
++ D M E1) + c (E2 M D + D M E2) + s^2 E1 M E1 + s c (E1 M E2 + E2 M E1) + c^2 E2 M E2``.
+Each of ``D``, ``E1``, ``E2`` has at most one non-zero (+-1) per row, so ``(A M B)[i, j]
+= a_i b_j M[sigma_A(i), sigma_B(j)]``: every term is a gather of ``M`` with signs
+(:func:`rotation_gather`), the same numbers as the matrix products (which add only exact
+zeros) without their ``n^3`` work. A step not seen yet costs some tens of microseconds;
+the last :data:`CACHE_SIZE` steps are kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from lvnav_fusion.estimator.discretize import (
+    KINEMATIC_ENTRIES,
+    block_leaves,
+    kinematic_entries,
+    leaf_discrete,
+)
+from lvnav_fusion.estimator.state import State
+from lvnav_sim.processes import ErrorProcess
+
+__all__ = ['CACHE_SIZE', 'TransitionBasis', 'rotation_gather']
+
+#: Steps whose bases are kept (a fixed rate needs one; jittered stamps never repeat).
+CACHE_SIZE = 128
+_PIECES = 5                          # P0, P1, Q0, Q1, Q2
+_P0, _Q0 = 0, 2
+_POS = (int(State.PX), int(State.PY))
+
+
+def _side(kind: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(sigma, a)`` of ``D``, ``E1`` or ``E2`` (n x n): row ``i`` holds ``a[i]`` in
+    column ``sigma[i]`` (all three are symmetric, so the same on the right)."""
+    sigma, a = np.arange(n), np.zeros(n)
+    p, q = _POS
+    if kind == 'D':
+        a[:] = 1.0
+        a[[p, q]] = 0.0
+    elif kind == 'E1':
+        a[p], a[q] = 1.0, -1.0
+    else:                                                  # E2: the swap
+        sigma[p], sigma[q] = q, p
+        a[p] = a[q] = 1.0
+    return sigma, a
+
+
+#: The six terms of ``T~ M T~`` (module docstring), each one or two products ``A M B``.
+_TERMS = ((('D', 'D'),), (('E1', 'D'), ('D', 'E1')), (('E2', 'D'), ('D', 'E2')),
+          (('E1', 'E1'),), (('E1', 'E2'), ('E2', 'E1')), (('E2', 'E2'),))
+
+
+def rotation_gather(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                     np.ndarray, np.ndarray]:
+    """Flat gather indices and signs of the six terms: term ``k`` of ``M`` (n x n) is
+    ``(S1[k] * M.flat[G1[k]] + S2[k] * M.flat[G2[k]])`` (``G``, ``S``: (6, n^2); the
+    second product zero where a term has one), and of ``D b``, ``E1 b``, ``E2 b`` of a
+    vector: ``Sb * b[Gb]`` ((3, n))."""
+    G, S = np.zeros((2, 6, n * n), dtype=np.intp), np.zeros((2, 6, n * n))
+    for k, products in enumerate(_TERMS):
+        for r, (left, right) in enumerate(products):
+            (sl, al), (sr, ar) = _side(left, n), _side(right, n)
+            G[r, k] = (sl[:, None] * n + sr[None, :]).ravel()
+            S[r, k] = (al[:, None] * ar[None, :]).ravel()
+    sides = [_side(kind, n) for kind in ('D', 'E1', 'E2')]
+    Gb = np.array([sigma for sigma, _ in sides])
+    Sb = np.array([a for _, a in sides])
+    return G[0], S[0], G[1], S[1], Gb, Sb
+
+
+class TransitionBasis:
+    """The discrete transition of one state layout (module docstring).
+
+    ``n`` states; the kinematic block (``KINEMATIC_STATES``) first, its acceleration
+    (time constant ``tau_a`` s, ``sqrt_qa`` the square root of its psd) and gyro-bias
+    (``sqrt_qb``) noise; ``blocks`` the error processes and their state slices;
+    ``gyro_psd`` the gyro white noise as ``sigma^2 T`` ((rad/s)^2 s: a rate held ``dt`` s
+    has variance ``gyro_psd / dt``).
+    """
+
+    def __init__(self, n: int, tau_a: float, sqrt_qa: float, sqrt_qb: float,
+                 gyro_psd: float, blocks: Sequence[tuple[slice, ErrorProcess]]) -> None:
+        self.n = n
+        self._kin = (float(tau_a), float(sqrt_qa), float(sqrt_qb))
+        self._gyro_psd = float(gyro_psd)
+        self._leaves = tuple(leaf for sl, proc in blocks for leaf in block_leaves(proc, sl.start))
+        nn = n * n
+        pos = [piece * nn + i * n + j for piece, i, j in KINEMATIC_ENTRIES if piece < _PIECES]
+        for start, leaf in self._leaves:                  # Phi into P0, then Q into Q0
+            m = leaf.n_states
+            block = [(start + i) * n + start + j for i in range(m) for j in range(m)]
+            pos += [_P0 * nn + f for f in block] + [_Q0 * nn + f for f in block]
+        self._n_kin_b = sum(piece >= _PIECES for piece, _, _ in KINEMATIC_ENTRIES)
+        self._b_pos = [(piece - _PIECES) * n + i for piece, i, _ in KINEMATIC_ENTRIES
+                       if piece >= _PIECES]
+        self._pos = np.array(pos, dtype=np.intp)
+        self._gather = rotation_gather(n)
+        self._moves = self._sparse_moves()
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _values(self, dt: float) -> tuple[list[float], list[float]]:
+        """The closed-form entries over ``dt`` (at ``_pos``) and the input's (``_b_pos``)."""
+        vals = kinematic_entries(dt, *self._kin, self._gyro_psd / dt)
+        b_vals = vals[-self._n_kin_b:]
+        del vals[-self._n_kin_b:]
+        for _, leaf in self._leaves:
+            phi, q = leaf_discrete(leaf, dt)
+            vals += phi
+            vals += q
+        return vals, b_vals
+
+    def local(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, b)``: the pieces ``P0, P1, Q0, Q1, Q2`` (5, n, n) and ``b0, b1`` (2, n)
+        over ``dt`` s in the local frame (along/cross-track position)."""
+        n = self.n
+        vals, b_vals = self._values(dt)
+        M = np.zeros(_PIECES * n * n)
+        M[self._pos] = vals
+        b = np.zeros(2 * n)
+        b[self._b_pos] = b_vals
+        return M.reshape(_PIECES, n, n), b.reshape(2, n)
+
+    def _sparse_moves(self) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
+        """:meth:`rotate` applied to the entries' numbers instead of their values: for
+        each of its two products (and ``b``'s one), ``(target, entry, sign)`` of every
+        non-zero it moves, so that the bases are ``out[target] (+)= sign * values[entry]``
+        (the same numbers as :meth:`rotate`, without moving the zeros)."""
+        n = self.n
+        G1, S1, G2, S2, Gb, Sb = self._gather
+        ids = np.zeros((_PIECES, n * n), dtype=np.intp)
+        ids.reshape(-1)[self._pos] = np.arange(1, self._pos.size + 1)
+        b_ids = np.zeros(2 * n, dtype=np.intp)
+        b_ids[self._b_pos] = np.arange(1, len(self._b_pos) + 1)
+        moves = []
+        for got, sign in ((ids[:, G1], S1), (ids[:, G2], S2),
+                          (b_ids.reshape(2, n)[:, Gb], Sb)):
+            sign = np.broadcast_to(sign, got.shape).reshape(-1)
+            got = got.reshape(-1)
+            target = np.flatnonzero((got > 0) & (sign != 0.0))
+            moves.append((target, got[target] - 1, sign[target]))
+        return tuple(moves)
+
+    def rotated(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(phi_b (12, n^2), q_b (18, n^2), b_b (6, n))``: :meth:`local` rotated by the
+        heading as bases in ``(1, s, c, s^2, s c, c^2)`` (times ``1, V, V^2``), kept for
+        the last :data:`CACHE_SIZE` steps (equal to :meth:`rotate` of :meth:`local`)."""
+        cache = self._cache
+        hit = cache.get(dt)
+        if hit is None:
+            vals, b_vals = self._values(dt)
+            v, bv = np.array(vals), np.array(b_vals)
+            (t1, e1, s1), (t2, e2, s2), (tb, eb, sb) = self._moves
+            nn = self.n * self.n
+            out = np.zeros(30 * nn)
+            out[t1] = s1 * v[e1]
+            out[t2] += s2 * v[e2]
+            b_b = np.zeros(6 * self.n)
+            b_b[tb] = sb * bv[eb]
+            hit = (out[:12 * nn].reshape(12, nn), out[12 * nn:].reshape(18, nn),
+                   b_b.reshape(6, self.n))
+            if len(cache) >= CACHE_SIZE:
+                del cache[next(iter(cache))]             # the oldest step
+            cache[dt] = hit
+        return hit
+
+    def rotate(self, M: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The bases of :meth:`rotated` from local pieces ``M`` (5, n, n), ``b`` (2, n)."""
+        n = self.n
+        G1, S1, G2, S2, Gb, Sb = self._gather
+        flat = M.reshape(_PIECES, n * n)
+        terms = flat[:, G1] * S1 + flat[:, G2] * S2         # (5, 6, n^2)
+        b_b = (b[:, Gb] * Sb).reshape(6, n)
+        return terms[:2].reshape(12, n * n), terms[2:].reshape(18, n * n), b_b
