@@ -78,3 +78,21 @@ def test_a_single_jump_does_not_reset():
     res = core.push(Measurement.of('gps', est.stamp + 0.5,
                                    [est.get('px') + 300.0, est.get('py')], np.eye(2)))
     assert res.reason == 'gate' and 'reset' not in core.counts['gps']
+
+
+def test_a_reset_is_recorded_as_a_reset_in_the_innovations_as_in_the_counts(turn):
+    """The fix the position was reset to: its innovation record (``lvnav fuse
+    --innovations``, the report's per-sensor statistics) says ``reset``, as the counts do,
+    not ``gate`` (the update through the gain did not happen: not accepted)."""
+    from lvnav_fusion.cli.fuse_report import innovation_stats
+
+    cfg, truth, records = turn
+    core, _ = _fuse(cfg, truth, records)
+    resets = [r for r in core.innovations if r.reason == 'reset']
+    assert len(resets) == core.counts['gps']['reset'] >= 1
+    assert all(r.sensor == 'gps' and not r.accepted for r in resets)
+    gated = sum(r.reason == 'gate' for r in core.innovations if r.sensor == 'gps')
+    assert gated == core.counts['gps']['rejected_gate']
+    stats = innovation_stats(core.innovations)['gps']
+    assert stats['reset_to_fix'] == len(resets)
+    assert stats['rejected_by_gate'] == gated

@@ -56,6 +56,7 @@ def innovation_stats(records: Sequence[Innovation]) -> dict[str, dict[str, Any]]
             'updates': len(recs), 'accepted': sum(r.accepted for r in recs),
             'rejected_by_gate': sum(r.reason == 'gate' for r in recs),
             'rejected_numerical': sum(r.reason == 'numerical' for r in recs),
+            'reset_to_fix': sum(r.reason == 'reset' for r in recs),
             'mean_nis_per_dim_all_updates': _mean(every.get(sensor)),
             'mean_nis_per_dim_accepted': _mean(fused.get(sensor)),
             'median_test_ratio': float(np.median([r.test_ratio for r in recs])),

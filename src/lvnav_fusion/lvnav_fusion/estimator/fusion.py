@@ -368,7 +368,8 @@ class FusionCore(StartUp, Reordering):
                             self._start_R(meas))
         self.ekf.set_state((x, P, 0.0, 0.0, None))
         aux.lockout = aux.lockout.accepted()
-        return PushResult(True, 'reset', result.innovation)
+        rec = result.innovation               # gated, then the position reset to it
+        return PushResult(True, 'reset', None if rec is None else rec._replace(reason='reset'))
 
 
 def run_offline(cfg: Mapping[str, Any], records: Iterable[tuple[Measurement, float | None]],

@@ -36,7 +36,9 @@ class Innovation(NamedTuple):
 
     ``reason`` is ``''`` when fused, ``'gate'`` when the innovation test rejected it,
     ``'numerical'`` when the update would have made the state or covariance non-finite
-    or the innovation covariance singular. (A NamedTuple: immutable and cheap to make,
+    or the innovation covariance singular, ``'reset'`` when the gate rejected it and the
+    position was then reset to it (``fusion.gps.reset_after_s``; not ``accepted``: no
+    update through the gain). (A NamedTuple: immutable and cheap to make,
     one per update.)
     """
 
