@@ -12,6 +12,7 @@ order. Values may carry a unit (``"30 deg/h"``), converted with pint to the key'
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Iterator, Mapping
 from functools import lru_cache
@@ -64,6 +65,14 @@ def list_presets() -> list[str]:
 
 
 def _preset_tree(name: str) -> dict[str, Any]:
+    """The preset's YAML tree, a copy of the one parsed once a process (~3 ms a parse,
+    which a sweep paid every point; a copy: its lists end up in configs callers may
+    change)."""
+    return copy.deepcopy(_parsed_preset(name))
+
+
+@lru_cache(maxsize=64)
+def _parsed_preset(name: str) -> dict[str, Any]:
     path = resources.files(__package__).joinpath('presets', f'{name}.yaml')
     if not path.is_file():
         raise ConfigError(f'unknown preset {name!r}; available: {", ".join(list_presets())}')

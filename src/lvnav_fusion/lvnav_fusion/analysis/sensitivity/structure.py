@@ -10,9 +10,10 @@ from lvnav_fusion.analysis.sensitivity.problem import KINDS, SensitivityProblem,
 
 def _distinct(problem: SensitivityProblem, name: str) -> np.ndarray:
     """The distinct arrays (by identity: the builder shares them) of one Step field,
-    stacked."""
-    return np.array(list({id(a): a for a in (getattr(st, name) for st in problem.steps)}
-                         .values()))
+    stacked in the order they first occur. The builder shares whole steps too (sa-on:
+    3 Step objects for 3001 steps), so the steps are made distinct first."""
+    steps = {id(st): st for st in problem.steps}.values()
+    return np.array(list({id(a): a for a in (getattr(st, name) for st in steps)}.values()))
 
 
 def _reach(problem: SensitivityProblem) -> np.ndarray:
