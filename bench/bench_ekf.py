@@ -8,7 +8,10 @@
   an SA bias: after a few hundred cycles the gate rejects most of them (the count
   fused is in the 'what' text). ``ekf_cycles_all_fused``: the same with the fix
   ``h(x)`` plus the noise, every update fused (like filterpy, which does not gate).
-  Each the best of three rounds, the three alternated in each round; the 'what' text
+  ``ekf_cycles_jittered``: ``ekf_cycles`` with the steps of real stamps, 0.1 s
+  ``(1 + 0.01 u)``, ``u`` uniform(-1, 1) seeded (every step a float not seen before:
+  the discretization computed each cycle, not looked up); baseline ``ekf_cycles``.
+  Each the best of three rounds, the four alternated in each round; the 'what' text
   gives the rate in CPU time too (the process's own time: fairer on a loaded machine).
   The filter's arithmetic is compiled (``estimator/ekf_kernels.py``, numba).
 - ``ekf_first_cycle_fresh_process``: a new Python process imports the filter and runs one
@@ -41,16 +44,17 @@ from lvnav_fusion.estimator.fusion import FusionCore, records_from_simulation
 from lvnav_sim.config import load_config
 
 
-def _ours(model: FilterModel, x0: np.ndarray, noise: np.ndarray,
-          consistent: bool) -> tuple[float, float, int]:
+def _ours(model: FilterModel, x0: np.ndarray, noise: np.ndarray, consistent: bool,
+          dts: list[float] | None = None) -> tuple[float, float, int]:
     """``(cycles/s, cycles per CPU second, updates fused)`` of ``NavigationEKF`` over
-    ``noise``'s rows."""
+    ``noise``'s rows, each cycle's step ``dts[k]`` (default 0.1 s)."""
     H = model.measure('gps', x0)[1]
     ekf = NavigationEKF(model, x0)
     fused = 0
+    steps = [0.1] * len(noise) if dts is None else dts
     t0, c0 = time.perf_counter(), time.process_time()
     for k in range(len(noise)):
-        ekf.predict(1e-3, 0.1)
+        ekf.predict(1e-3, steps[k])
         fused += ekf.update('gps', (H @ ekf.x if consistent else ekf.x[:2])
                             + noise[k]).accepted
     return (len(noise) / (time.perf_counter() - t0), len(noise) / (time.process_time() - c0),
@@ -75,20 +79,30 @@ def _filterpy(model: FilterModel, x0: np.ndarray, noise: np.ndarray) -> float:
     return len(noise) / (time.perf_counter() - t0)
 
 
+def _jittered_steps(n: int) -> list[float]:
+    """``n`` steps of 0.1 s with real-world stamp jitter, ``0.1 (1 + 0.01 u)``, ``u``
+    uniform in (-1, 1), seeded: every step a float not seen before."""
+    u = np.random.default_rng(2).uniform(-1.0, 1.0, n)
+    return (0.1 * (1.0 + 0.01 * u)).tolist()
+
+
 def _cycles(rounds: int = 3) -> tuple[list[float], int]:
     """``([cycles/s, the same per CPU s, both with every update fused, filterpy's
-    cycles/s], updates fused of 20,000)``: each the best of ``rounds`` rounds, the three
-    alternated (a loaded machine slows them alike)."""
+    cycles/s, cycles/s and per CPU s with jittered steps], updates fused of 20,000)``:
+    each the best of ``rounds`` rounds, the four alternated (a loaded machine slows them
+    alike)."""
     model = FilterModel.from_config(load_config('sa-on'))
     x0 = np.zeros(model.n)
     x0[2] = 10.0
     noise = np.random.default_rng(1).normal(0.0, 1.4, (20000, 2))
+    jittered = _jittered_steps(len(noise))
     _ours(model, x0, noise[:10], consistent=True)      # the kernels loaded (or compiled)
-    best = [0.0] * 5
+    best = [0.0] * 7
     for _ in range(rounds):
         gated, gated_cpu, fused = _ours(model, x0, noise, consistent=False)
         rates = (gated, gated_cpu, *_ours(model, x0, noise[:10000], consistent=True)[:2],
-                 _filterpy(model, x0, noise[:5000]))
+                 _filterpy(model, x0, noise[:5000]),
+                 *_ours(model, x0, noise, consistent=False, dts=jittered)[:2])
         best = [max(b, r) for b, r in zip(best, rates, strict=True)]
     return best, fused
 
@@ -201,7 +215,7 @@ def _numpy_reference_us() -> float:
 def run() -> dict[str, dict]:
     """The benchmarks (see the module docstring)."""
     ref = _numpy_reference_us()
-    (ours, ours_cpu, all_fused, all_fused_cpu, base), fused = _cycles()
+    (ours, ours_cpu, all_fused, all_fused_cpu, base, jit, jit_cpu), fused = _cycles()
     out = {'ekf_cycles': {'value': ours, 'unit': 'cycles/s', 'baseline': base,
                           'ratio': ours / base,
                           'what': f'predict 0.1 s + gated GPS update ({fused}/20000 fused; '
@@ -211,7 +225,13 @@ def run() -> dict[str, dict]:
                                     'ratio': all_fused / base,
                                     'what': 'the same, the fix h(x) + noise: every update '
                                             f'fused ({all_fused_cpu:,.0f} per CPU s); '
-                                            'baseline filterpy'}}
+                                            'baseline filterpy'},
+           'ekf_cycles_jittered': {'value': jit, 'unit': 'cycles/s', 'baseline': ours,
+                                   'ratio': jit / ours,
+                                   'what': 'the ekf_cycles run with jittered steps, 0.1 s '
+                                           '(1 + 0.01 u), u uniform(-1, 1): every step new '
+                                           f'(real stamps; {jit_cpu:,.0f} per CPU s); '
+                                           'baseline ekf_cycles, fixed 0.1 s'}}
     out.update(_jit_cost())
     out.update(_montecarlo())
     seconds, n = _offline_hour()

@@ -15,7 +15,9 @@ it by the heading.
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -31,35 +33,72 @@ from lvnav_sim.processes import (
 )
 
 __all__ = ['KINEMATIC_ENTRIES', 'KinematicDiscrete', 'block_leaves', 'discretize_block',
-           'kinematic_discrete', 'kinematic_entries', 'leaf_discrete']
+           'kinematic_discrete', 'kinematic_entries', 'leaf_discrete', 'leaf_function']
 
 _TERMS = 32          # Taylor terms below x = 1: the last is below 2^32 / 32! ~ 1e-26
+_RANGES = (1e-3, 1e-2, 0.1, 0.3, 1.0)   # ranges of x below 1, each with its own term count
+_HORNER_TERMS = 24   # up to this many terms in all, Horner's rule in Python is the faster
 
 
 class _ExpSums:
     """Functions of the step ``x`` (in time constants), each a sum of terms
     ``c x^p exp(-k x)`` (rows of ``(c, p, k)``, ``k`` in 0..2): evaluated as written for
     ``x >= 1`` and by the Taylor series of the same sum below (exact cancellation of the
-    low powers, which the written form loses to rounding for short steps)."""
+    low powers, which the written form loses to rounding for short steps), over as many
+    terms as the range of ``x`` needs for the tail to be below 2^-60 of the value
+    (:meth:`_terms`): by Horner's rule when they are few, else one matrix product (the
+    cheaper in Python)."""
 
     def __init__(self, *rows: tuple[tuple[Fraction | int, int, int], ...]) -> None:
         self.rows = tuple(tuple((float(c), p, k) for c, p, k in row) for row in rows)
-        coeffs = np.zeros((len(rows), _TERMS))
-        for r, row in enumerate(rows):
-            for m in range(_TERMS):                  # x^p e^{-kx} = sum (-k)^j x^{p+j} / j!
-                coeffs[r, m] = float(sum((Fraction(c) * Fraction((-k) ** (m - p),
-                                                                 math.factorial(m - p))
-                                          for c, p, k in row if m >= p), Fraction(0)))
-        self.coeffs = coeffs
+        coeffs = [self._taylor(row) for row in rows]
+        self.coeffs = np.array(coeffs)
+        lead = [next(m for m, c in enumerate(row) if c != 0.0) for row in coeffs]
+        self._series = []                  # per range: [(p0, reversed coeffs)] or (C, powers)
+        for top in _RANGES:
+            k = [self._terms(row[p0:], top) for p0, row in zip(lead, coeffs, strict=True)]
+            if sum(k) <= _HORNER_TERMS:
+                self._series.append([(p0, row[p0:p0 + kr][::-1])
+                                     for p0, row, kr in zip(lead, coeffs, k, strict=True)])
+            else:
+                m = max(p0 + kr for p0, kr in zip(lead, k, strict=True))
+                self._series.append((self.coeffs[:, :m].copy(), np.arange(m, dtype=float)))
+
+    @staticmethod
+    def _taylor(row: tuple[tuple[Fraction | int, int, int], ...]) -> list[float]:
+        """Taylor coefficients of ``x^0 .. x^(_TERMS-1)`` of a row, in exact rationals:
+        ``x^p e^{-kx} = sum_j (-k)^j x^(p+j) / j!``."""
+        return [float(sum((Fraction(c) * Fraction((-k) ** (m - p), math.factorial(m - p))
+                           for c, p, k in row if m >= p), Fraction(0)))
+                for m in range(_TERMS)]
+
+    @staticmethod
+    def _terms(c: list[float], top: float) -> int:
+        """Terms of the series ``sum c_j x^j`` whose tail over ``x <= top`` is below
+        2^-60 of the smallest value on ``(0, top]``."""
+        floor = min(abs(sum(cj * x**j for j, cj in enumerate(c)))
+                    for x in top * np.geomspace(1e-6, 1.0, 64))
+        for k in range(1, len(c)):
+            if sum(abs(cj) * top**j for j, cj in enumerate(c) if j >= k) <= 2.0**-60 * floor:
+                return k
+        return len(c)
 
     def __call__(self, x: float) -> list[float]:
         if x < 1.0:
-            return (self.coeffs @ x ** _POWERS).tolist()
+            series = self._series[bisect.bisect_right(_RANGES, x)]
+            if type(series) is tuple:
+                return (series[0] @ x ** series[1]).tolist()
+            out = []
+            for p0, rev in series:
+                acc = 0.0
+                for a in rev:
+                    acc = acc * x + a
+                out.append(acc * x**p0)
+            return out
         e = (1.0, math.exp(-x), math.exp(-2.0 * x))
         return [sum(c * x**p * e[k] for c, p, k in row) for row in self.rows]
 
 
-_POWERS = np.arange(_TERMS, dtype=float)
 _H = Fraction(1, 2)
 
 # The acceleration chain of Eq. 5.5-5.6 in y = u / tau: an impulse on a gives a = e^-y,
@@ -171,30 +210,45 @@ def block_leaves(proc: ErrorProcess, start: int = 0) -> list[tuple[int, ErrorPro
     return [(start, proc)]
 
 
-def leaf_discrete(proc: ErrorProcess, dt: float) -> tuple[list[float], list[float]]:
-    """``(Phi, Q)`` of one (not stacked) error process over ``dt``, each row-major as a
-    list: random walk (Eq. 3.9, 5.8-5.9) and random constant exactly; first-order
-    Gauss-Markov (Eq. 5.10, 5.15-5.16) as Eq. 2.38-2.39, ``Phi = exp(-dt/tau)``, ``Q =
-    psd tau / 2 (1 - exp(-2 dt/tau))``; second-order (Eq. 5.13-5.14) ``Phi = e^{-b dt}
-    [[1 + b dt, dt], [-b^2 dt, 1 - b dt]]`` and ``Q`` by :data:`_SECOND_ORDER`; any other
-    kind by the process's own Van Loan."""
+def leaf_function(proc: ErrorProcess) -> Callable[[float], tuple[list[float], list[float]]]:
+    """``dt -> (Phi, Q)`` of one (not stacked) error process, each row-major as a list:
+    random walk (Eq. 3.9, 5.8-5.9) and random constant exactly; first-order Gauss-Markov
+    (Eq. 5.10, 5.15-5.16) as Eq. 2.38-2.39, ``Phi = exp(-dt/tau)``, ``Q = psd tau / 2
+    (1 - exp(-2 dt/tau))``; second-order (Eq. 5.13-5.14) ``Phi = e^{-b dt} [[1 + b dt,
+    dt], [-b^2 dt, 1 - b dt]]`` and ``Q`` by :data:`_SECOND_ORDER`; any other kind by the
+    process's own Van Loan. (The kind is looked up once: the EKF calls it every step.)"""
     if isinstance(proc, RandomWalk):
-        return [1.0], [proc.psd * dt]
+        psd = proc.psd
+        return lambda dt: ([1.0], [psd * dt])
     if isinstance(proc, RandomConstant):
-        return [1.0], [0.0]
+        return lambda dt: ([1.0], [0.0])
     if isinstance(proc, FirstOrderGaussMarkov):
-        x = -dt / proc.tau_s
-        return [math.exp(x)], [-proc.psd * proc.tau_s / 2.0 * math.expm1(2.0 * x)]
+        tau, psd = proc.tau_s, proc.psd
+
+        def first_order(dt: float) -> tuple[list[float], list[float]]:
+            x = -dt / tau
+            return [math.exp(x)], [-psd * tau / 2.0 * math.expm1(2.0 * x)]
+        return first_order
     if isinstance(proc, SecondOrderGaussMarkov):
-        b = proc.beta_1_s
-        eb = math.exp(-b * dt)
-        xx, xy, yy = _SECOND_ORDER(b * dt)
-        q = proc.psd / b
-        q_xy = q / b * xy
-        return ([eb * (1.0 + b * dt), eb * dt, eb * (-b * b * dt), eb * (1.0 - b * dt)],
-                [q / (b * b) * xx, q_xy, q_xy, q * yy])
-    Phi, Q = proc.discretize(dt)
-    return np.asarray(Phi).ravel().tolist(), np.asarray(Q).ravel().tolist()
+        b, q = proc.beta_1_s, proc.psd / proc.beta_1_s
+
+        def second_order(dt: float) -> tuple[list[float], list[float]]:
+            eb = math.exp(-b * dt)
+            xx, xy, yy = _SECOND_ORDER(b * dt)
+            q_xy = q / b * xy
+            return ([eb * (1.0 + b * dt), eb * dt, eb * (-b * b * dt), eb * (1.0 - b * dt)],
+                    [q / (b * b) * xx, q_xy, q_xy, q * yy])
+        return second_order
+
+    def van_loan(dt: float) -> tuple[list[float], list[float]]:
+        Phi, Q = proc.discretize(dt)
+        return np.asarray(Phi).ravel().tolist(), np.asarray(Q).ravel().tolist()
+    return van_loan
+
+
+def leaf_discrete(proc: ErrorProcess, dt: float) -> tuple[list[float], list[float]]:
+    """``(Phi, Q)`` of one (not stacked) error process over ``dt`` (:func:`leaf_function`)."""
+    return leaf_function(proc)(dt)
 
 
 def discretize_block(proc: ErrorProcess, dt: float) -> tuple[np.ndarray, np.ndarray]:

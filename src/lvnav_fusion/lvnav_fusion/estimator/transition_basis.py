@@ -31,10 +31,16 @@ from lvnav_fusion.estimator.discretize import (
     KINEMATIC_ENTRIES,
     block_leaves,
     kinematic_entries,
-    leaf_discrete,
+    leaf_function,
 )
 from lvnav_fusion.estimator.state import State
-from lvnav_sim.processes import ErrorProcess
+from lvnav_sim.processes import (
+    ErrorProcess,
+    FirstOrderGaussMarkov,
+    RandomConstant,
+    RandomWalk,
+    SecondOrderGaussMarkov,
+)
 
 __all__ = ['CACHE_SIZE', 'TransitionBasis', 'rotation_gather']
 
@@ -84,6 +90,15 @@ def rotation_gather(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     return G[0], S[0], G[1], S[1], Gb, Sb
 
 
+def _key(proc: ErrorProcess, i: int) -> str:
+    """Equal for processes of the known kinds with equal parameters (their dataclass
+    ``repr``: the parameters, floats exactly); unique for any other kind."""
+    return repr(proc) if type(proc) in _KNOWN else f'#{i}'
+
+
+_KNOWN = (RandomWalk, RandomConstant, FirstOrderGaussMarkov, SecondOrderGaussMarkov)
+
+
 class TransitionBasis:
     """The discrete transition of one state layout (module docstring).
 
@@ -99,59 +114,58 @@ class TransitionBasis:
         self.n = n
         self._kin = (float(tau_a), float(sqrt_qa), float(sqrt_qb))
         self._gyro_psd = float(gyro_psd)
-        self._leaves = tuple(leaf for sl, proc in blocks for leaf in block_leaves(proc, sl.start))
+        leaves = [leaf for sl, proc in blocks for leaf in block_leaves(proc, sl.start)]
+        distinct: dict[str, int] = {}          # equal processes (the GPS axes) computed once
+        self._of_leaf = tuple(distinct.setdefault(_key(proc, i), len(distinct))
+                              for i, (_, proc) in enumerate(leaves))
+        self._leaves = tuple(leaf_function(leaves[self._of_leaf.index(u)][1])
+                             for u in range(len(distinct)))
         nn = n * n
-        pos = [piece * nn + i * n + j for piece, i, j in KINEMATIC_ENTRIES if piece < _PIECES]
-        for start, leaf in self._leaves:                  # Phi into P0, then Q into Q0
+        # where each value of _values goes in the local vector: (P0, P1, Q0, Q1, Q2, b0, b1)
+        pos = [piece * nn + i * n + j if piece < _PIECES else _PIECES * nn + (piece - _PIECES)
+               * n + i for piece, i, j in KINEMATIC_ENTRIES]
+        for start, leaf in leaves:                        # Phi into P0, then Q into Q0
             m = leaf.n_states
             block = [(start + i) * n + start + j for i in range(m) for j in range(m)]
             pos += [_P0 * nn + f for f in block] + [_Q0 * nn + f for f in block]
-        self._n_kin_b = sum(piece >= _PIECES for piece, _, _ in KINEMATIC_ENTRIES)
-        self._b_pos = [(piece - _PIECES) * n + i for piece, i, _ in KINEMATIC_ENTRIES
-                       if piece >= _PIECES]
         self._pos = np.array(pos, dtype=np.intp)
         self._gather = rotation_gather(n)
         self._moves = self._sparse_moves()
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def _values(self, dt: float) -> tuple[list[float], list[float]]:
-        """The closed-form entries over ``dt`` (at ``_pos``) and the input's (``_b_pos``)."""
+    def _values(self, dt: float) -> list[float]:
+        """The closed-form entries over ``dt``, in the order of ``_pos``."""
         vals = kinematic_entries(dt, *self._kin, self._gyro_psd / dt)
-        b_vals = vals[-self._n_kin_b:]
-        del vals[-self._n_kin_b:]
-        for _, leaf in self._leaves:
-            phi, q = leaf_discrete(leaf, dt)
+        done = [leaf(dt) for leaf in self._leaves]
+        for u in self._of_leaf:
+            phi, q = done[u]
             vals += phi
             vals += q
-        return vals, b_vals
+        return vals
 
     def local(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(M, b)``: the pieces ``P0, P1, Q0, Q1, Q2`` (5, n, n) and ``b0, b1`` (2, n)
         over ``dt`` s in the local frame (along/cross-track position)."""
         n = self.n
-        vals, b_vals = self._values(dt)
-        M = np.zeros(_PIECES * n * n)
-        M[self._pos] = vals
-        b = np.zeros(2 * n)
-        b[self._b_pos] = b_vals
-        return M.reshape(_PIECES, n, n), b.reshape(2, n)
+        out = np.zeros(_PIECES * n * n + 2 * n)
+        out[self._pos] = self._values(dt)
+        return out[:-2 * n].reshape(_PIECES, n, n), out[-2 * n:].reshape(2, n)
 
     def _sparse_moves(self) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
         """:meth:`rotate` applied to the entries' numbers instead of their values: for
-        each of its two products (and ``b``'s one), ``(target, entry, sign)`` of every
-        non-zero it moves, so that the bases are ``out[target] (+)= sign * values[entry]``
-        (the same numbers as :meth:`rotate`, without moving the zeros)."""
-        n = self.n
+        each of its two products (``b``'s with the first), ``(target, entry, sign)`` of
+        every non-zero it moves, so that the bases (``phi_b, q_b, b_b`` one after the
+        other) are ``out[target] (+)= sign * values[entry]``: the same numbers as
+        :meth:`rotate`, without moving the zeros."""
+        n, nn = self.n, self.n * self.n
         G1, S1, G2, S2, Gb, Sb = self._gather
-        ids = np.zeros((_PIECES, n * n), dtype=np.intp)
-        ids.reshape(-1)[self._pos] = np.arange(1, self._pos.size + 1)
-        b_ids = np.zeros(2 * n, dtype=np.intp)
-        b_ids[self._b_pos] = np.arange(1, len(self._b_pos) + 1)
+        ids = np.zeros(_PIECES * nn + 2 * n, dtype=np.intp)
+        ids[self._pos] = np.arange(1, self._pos.size + 1)
+        M, b = ids[:-2 * n].reshape(_PIECES, nn), ids[-2 * n:].reshape(2, n)
         moves = []
-        for got, sign in ((ids[:, G1], S1), (ids[:, G2], S2),
-                          (b_ids.reshape(2, n)[:, Gb], Sb)):
-            sign = np.broadcast_to(sign, got.shape).reshape(-1)
-            got = got.reshape(-1)
+        for parts in (((M[:, G1], S1), (b[:, Gb], Sb)), ((M[:, G2], S2),)):
+            got = np.concatenate([g.reshape(-1) for g, _ in parts])
+            sign = np.concatenate([np.broadcast_to(s, g.shape).reshape(-1) for g, s in parts])
             target = np.flatnonzero((got > 0) & (sign != 0.0))
             moves.append((target, got[target] - 1, sign[target]))
         return tuple(moves)
@@ -163,17 +177,14 @@ class TransitionBasis:
         cache = self._cache
         hit = cache.get(dt)
         if hit is None:
-            vals, b_vals = self._values(dt)
-            v, bv = np.array(vals), np.array(b_vals)
-            (t1, e1, s1), (t2, e2, s2), (tb, eb, sb) = self._moves
-            nn = self.n * self.n
-            out = np.zeros(30 * nn)
+            v = np.array(self._values(dt))
+            (t1, e1, s1), (t2, e2, s2) = self._moves
+            n, nn = self.n, self.n * self.n
+            out = np.zeros(30 * nn + 6 * n)
             out[t1] = s1 * v[e1]
             out[t2] += s2 * v[e2]
-            b_b = np.zeros(6 * self.n)
-            b_b[tb] = sb * bv[eb]
-            hit = (out[:12 * nn].reshape(12, nn), out[12 * nn:].reshape(18, nn),
-                   b_b.reshape(6, self.n))
+            hit = (out[:12 * nn].reshape(12, nn), out[12 * nn:30 * nn].reshape(18, nn),
+                   out[30 * nn:].reshape(6, n))
             if len(cache) >= CACHE_SIZE:
                 del cache[next(iter(cache))]             # the oldest step
             cache[dt] = hit
