@@ -150,7 +150,20 @@ def enu_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike, h_m: ArrayLike,
     Exact: ``R (ecef(p) - ecef(datum))`` with ``R`` the ECEF->ENU rotation at the datum.
     """
     ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
+    if type(lat_deg) is type(lon_deg) is type(h_m) is float:    # one fix (ekf_node)
+        return (np.array(_ecef_of_floats(lat_deg, lon_deg, h_m)) - ecef0) @ rot.T
     return (ecef_from_geodetic(lat_deg, lon_deg, h_m) - ecef0) @ rot.T
+
+
+def _ecef_of_floats(lat_deg: float, lon_deg: float, h_m: float) -> tuple[float, float, float]:
+    """:func:`ecef_from_geodetic` of one point with ``math`` (the same operations in the
+    same order; numpy's scalar sin, cos, sqrt and radians are libm's: bit for bit, tested),
+    ~10x fewer calls than through numpy's ufuncs."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    sl, cl = math.sin(lat), math.cos(lat)
+    n = WGS84_A / math.sqrt(1.0 - _E2 * sl * sl)
+    return ((n + h_m) * cl * math.cos(lon), (n + h_m) * cl * math.sin(lon),
+            (n * (1.0 - _E2) + h_m) * sl)
 
 
 def geodetic_from_enu(east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike,

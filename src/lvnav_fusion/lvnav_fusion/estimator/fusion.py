@@ -233,10 +233,17 @@ class FusionCore(StartUp, Reordering):
         an adapter) without applying it."""
         return self._reject(kind, reason)
 
-    def push(self, meas: Measurement, now: float | None = None) -> PushResult:
-        """Apply one record (``now``: the receiver's clock, for the future-stamp check)."""
+    def push(self, meas: Measurement, now: float | None = None,
+             screened: bool = False) -> PushResult:
+        """Apply one record (``now``: the receiver's clock, for the future-stamp check;
+        ``screened``: the caller had :meth:`screen` pass it, so only the future-stamp
+        check against this ``now`` is made again)."""
         kind = meas.kind
-        problem = self.screen(meas, now)
+        if screened:
+            problem = ('future' if now is not None and meas.stamp > now + self.max_future_s
+                       else '')
+        else:
+            problem = self.screen(meas, now)
         if problem:
             return self._reject(kind, problem)
         delay = self.delay_s.get(kind)

@@ -28,7 +28,9 @@ class Measurement:
     @classmethod
     def of(cls, kind: str, stamp: float, value: Any, cov: Any = None) -> Measurement:
         """Build a record from plain numbers."""
-        v = np.atleast_1d(np.asarray(value, dtype=float))
+        v = np.asarray(value, dtype=float)
+        if v.ndim == 0:                     # np.atleast_1d's rule, without its call
+            v = v.reshape(1)
         c = None if cov is None else np.atleast_2d(np.asarray(cov, dtype=float))
         return cls(kind, float(stamp), v, c)
 

@@ -162,6 +162,7 @@ class EkfNode(Node):
         self.published = 0                      # estimates published
         self.idle_gc = IdleGc()
         self._clock = self.get_clock()
+        self._sim_time = self._clock.ros_time_is_active       # (_now_s)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=(ReliabilityPolicy.RELIABLE if reliability == 'reliable'
                                       else ReliabilityPolicy.BEST_EFFORT),
@@ -210,8 +211,12 @@ class EkfNode(Node):
 
     def _now_s(self) -> float:
         """The node clock (s): sim time when active, else the system time rcl's ROS
-        clock reads (``time.time_ns``, without building an rclpy ``Time``: ~9 us)."""
-        if self._clock.ros_time_is_active:
+        clock reads (``time.time_ns``, without building an rclpy ``Time``: ~9 us).
+        Whether sim time is active is read at start and at each diagnostics timer
+        (rclpy's ``ros_time_is_active`` takes the clock's lock: ~15 us in a callback after
+        20 ms of idle); for at most that second after ``use_sim_time`` is switched on at
+        run time the future-stamp check uses the system time, which only lets more in."""
+        if self._sim_time:
             return self._clock.now().nanoseconds * 1e-9
         return time.time_ns() * 1e-9
 
@@ -312,7 +317,7 @@ class EkfNode(Node):
             self._publish_estimate(start, True)
 
     def _apply(self, name: str, meas: Any, now: float) -> None:
-        result = self.core.push(meas, now=now if now > 0 else None)
+        result = self.core.push(meas, now=now if now > 0 else None, screened=True)
         if not result.accepted and result.reason not in ('waiting_for_heading',):
             self._log_rejection(name, result.reason, f'{name} at {meas.stamp:.3f} s: '
                                 f'{result.reason}')
@@ -379,6 +384,7 @@ class EkfNode(Node):
     # -- diagnostics ------------------------------------------------------------------------
     def _diagnostics_timer(self) -> None:
         """Publish now, or (estimates flowing, nothing due yet) after the next one."""
+        self._sim_time = self._clock.ros_time_is_active
         if self.diagnostics_due or time.monotonic() - self.last_publish_wall_s > 0.25:
             self._publish_diagnostics()
         else:

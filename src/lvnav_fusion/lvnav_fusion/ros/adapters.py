@@ -35,6 +35,11 @@ import numpy as np
 from lvnav_fusion.estimator.records import Estimate
 from lvnav_fusion.estimator.state import State
 from lvnav_fusion.ros.cdr import Status, diagnostic_array_cdr
+from lvnav_fusion.ros.cdr_read import (
+    _store,
+    _vector3_stamped,  # noqa: F401 (the tests' name)
+    decode,
+)
 from lvnav_fusion.ros.inputs import MAP_FRAME, input_topics, stamp_ns, to_measurement
 from lvnav_sim.frames import quaternion_from_heading
 
@@ -59,13 +64,6 @@ SENSOR_ERRORS_TOPIC = '/lvnav/fusion/sensor_errors'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 
 
-@lru_cache(maxsize=1)
-def _store():
-    from lvnav_sim.bagio import jazzy_typestore
-
-    return jazzy_typestore()
-
-
 def _types():
     return _store().types
 
@@ -76,45 +74,12 @@ def serialize(msg: Any) -> bytes:
 
 
 def deserialize(data: bytes, msgtype: str) -> Any:
-    """A rosbags message object from CDR bytes (a gyro's ``Vector3Stamped`` by
-    :func:`_vector3_stamped` when it can, the same object)."""
-    if msgtype == _V3S:
-        msg = _vector3_stamped(data)
-        if msg is not None:
-            return msg
+    """A rosbags message object from CDR bytes (the node's common inputs by the direct
+    decoders of :mod:`lvnav_fusion.ros.cdr_read` when they can: the same objects)."""
+    msg = decode(data, msgtype)
+    if msg is not None:
+        return msg
     return _store().deserialize_cdr(bytes(data), msgtype)
-
-
-_V3S = 'geometry_msgs/msg/Vector3Stamped'
-_HEAD = struct.Struct('<iII')          # stamp sec, nanosec, length of frame_id (with NUL)
-_XYZ = struct.Struct('<3d')
-
-
-def _vector3_stamped(data: bytes) -> Any | None:
-    """The rosbags ``Vector3Stamped`` of the CDR bytes rmw writes (little endian, exact
-    size) decoded with two ``struct`` reads (~3 us; rosbags' generic decoder ~8 us, ~70 us
-    in a callback after 20 ms of idle); None for anything else (rosbags then decides)."""
-    if len(data) < 40 or data[:4] != b'\x00\x01\x00\x00':
-        return None
-    sec, nsec, n = _HEAD.unpack_from(data, 4)
-    end = 16 + n                                   # after frame_id's NUL
-    at = 4 + ((end - 4 + 7) & ~7)                  # the vector, 8-aligned in the body
-    if n < 1 or len(data) != at + 24 or data[end - 1] != 0:
-        return None
-    try:
-        frame = data[16:end - 1].decode()
-    except UnicodeDecodeError:
-        return None
-    x, y, z = _XYZ.unpack_from(data, at)
-    stamped, header, time, vector = _v3s_classes()
-    return stamped(header(time(sec, nsec), frame), vector(x, y, z))
-
-
-@lru_cache(maxsize=1)
-def _v3s_classes() -> tuple[Any, Any, Any, Any]:
-    T = _types()
-    return (T[_V3S], T['std_msgs/msg/Header'], T['builtin_interfaces/msg/Time'],
-            T['geometry_msgs/msg/Vector3'])
 
 
 def warm_up(msgtypes: Iterable[str]) -> None:
