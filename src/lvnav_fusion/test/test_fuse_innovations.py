@@ -93,18 +93,22 @@ def test_the_monte_carlo_takes_the_accepted_updates_figure(gated):
         stamps, nis_per_dim(gated.core.innovations, accepted_only=True)['gps'][0])
 
 
-@pytest.mark.parametrize('where', ['missing_dir/rows.jsonl', '.'])
-def test_an_innovations_path_that_cannot_be_written_is_one_line_and_exit_2(
-        sim_bag, tmp_path, capsys, where):
-    """Found before fusing: no output bag is written."""
+@pytest.mark.parametrize('option', ['--innovations', '--report'])
+@pytest.mark.parametrize('where', ['a_file/rows.jsonl', '.'])
+def test_an_output_path_that_cannot_be_written_is_one_line_and_exit_2(
+        sim_bag, tmp_path, capsys, where, option):
+    """Found before fusing (``--report`` was found only after the whole bag was fused):
+    no output bag is written. (A missing folder is made, as ``--out``'s is; one under a
+    file cannot be.)"""
+    (tmp_path / 'a_file').write_text('not a folder\n')
     path = tmp_path / where
     out = tmp_path / 'fused'
     code = lvnav(['fuse', '--bag', str(sim_bag), '--out', str(out),
-                  '--innovations', str(path), '--quiet'])
+                  option, str(path), '--quiet'])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == EXIT_BAD_INPUT
     assert len(err) == 1
-    assert err[0].startswith(f'lvnav fuse: --innovations {path}: cannot write it: ')
+    assert err[0].startswith(f'lvnav fuse: {option} {path}: cannot write it: ')
     assert not out.exists()
 
 

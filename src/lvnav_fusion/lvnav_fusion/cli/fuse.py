@@ -20,8 +20,9 @@ with ``--gps-until`` the distance to the withheld fixes 30, 60 and 120 s later a
 filter's own 1-sigma there); ``--innovations FILE`` writes every update's innovation
 record as JSON lines (:func:`lvnav_fusion.cli.fuse_report.innovation_row`: stamp, sensor,
 accepted, reason, NIS, dimension, innovation, diagonal of S), for checking the
-consistency of one's own data; a path that cannot be written is one line naming the
-option and the file before anything is fused, exit code 2. Without a fix the filter
+consistency of one's own data. Both files are opened before anything is fused (their
+missing folders made, as ``--out``'s are): a path that cannot be written is one line
+naming the option and the file, exit code 2. Without a fix the filter
 starts in ``odom`` from the first yaw rate and speed (the odometry is then in frame
 ``odom``, ``/tf`` has no ``map -> odom`` and there is no fused fix until fixes align
 ``map``); a run whose filter never starts ends with one line naming what it waited
@@ -44,7 +45,7 @@ import math
 import shutil
 import sys
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import IO, Any, NamedTuple
 
@@ -142,13 +143,16 @@ def _main(args: argparse.Namespace) -> int:
     """The command; bad input raises (``lvnav`` prints it on one line, exit code 2); a
     filter that never started is one line naming what it waited for, exit code 1."""
     cfg = _config(args)
-    report = fuse_bag(args.bag, args.out, cfg, inputs=args.inputs,
-                      gps_until_s=args.gps_until, recover=args.recover,
-                      tf_static=args.tf_static, innovations_out=args.innovations)
+    with ExitStack() as stack:       # --report opened before fusing, like --innovations
+        out = stack.enter_context(_output_file('--report', args.report)) if args.report \
+            else None
+        report = fuse_bag(args.bag, args.out, cfg, inputs=args.inputs,
+                          gps_until_s=args.gps_until, recover=args.recover,
+                          tf_static=args.tf_static, innovations_out=args.innovations)
+        if out is not None:
+            out.write(json.dumps(report, indent=2, sort_keys=True))
     for problem in report.get('bag_problems', []):
         print(f'lvnav fuse: damaged bag, skipped: {problem}', file=sys.stderr)
-    if args.report:
-        Path(args.report).write_text(json.dumps(report, indent=2, sort_keys=True))
     if not args.quiet:
         print(json.dumps(report, indent=2, sort_keys=True))
     if not report['estimates_written']:
@@ -196,9 +200,11 @@ def fuse_bag(bag_in: str | Path, bag_out: str | Path, cfg: Any,
 
 @contextmanager
 def _output_file(option: str, path: str | Path) -> Iterator[IO[str]]:
-    """``path`` open for writing (FusionError naming ``option`` and the path when it
-    cannot be), removed again when the work inside fails."""
+    """``path`` open for writing, its missing folders made as ``--out``'s are
+    (FusionError naming ``option`` and the path when it cannot be), removed again when
+    the work inside fails."""
     try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         out = open(path, 'w', encoding='utf-8')  # noqa: SIM115 (closed below)
     except OSError as exc:
         raise FusionError(f'{option} {path}: cannot write it: '
