@@ -54,10 +54,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
 
 from lvnav_fusion import sensors
 from lvnav_fusion.analysis.reference_context import LINEARIZE, AnalysisRun, ReferenceContext
+from lvnav_fusion.analysis.reference_kinematics import KINEMATIC, kinematic_Phi
 from lvnav_fusion.analysis.sensitivity import AnalysisSystem, ErrorSource, SensitivityProblem, Step
 from lvnav_fusion.errors import LvnavFusionError
 from lvnav_fusion.estimator.filter_model import FilterModel, NominalTrajectory, linearize
@@ -75,8 +75,6 @@ __all__ = [
 
 #: The measurement vector (Eq. 5.24, every sensor's rows: the registry's).
 MEASUREMENT_ROWS = sensors.MEASUREMENT_ROWS
-#: The kinematic perturbations of the reference (Eq. 5.37-5.42); sensors may add some.
-KINEMATIC = ('px', 'py', 'V', 'a', 'theta', 'omega')
 #: The analysis key that selects the reference odometer quantization (schema).
 QUANTIZATION_KEY = 'analysis.odometer_quantization'
 
@@ -324,41 +322,6 @@ def _output_matrices(ctx: ReferenceContext, k: int, s_out: int,
     return C_r, C_f
 
 
-#: ``_kinematic_Phi`` of recent ``(states, V, th, T)`` (the points of a sweep share it)
-_KINEMATIC_PHI: dict[tuple, np.ndarray] = {}
-_KINEMATIC_PHI_MAX = 64
-
-
-def _kinematic_Phi(ctx: ReferenceContext, kin: list[str], V: float, th: float) -> np.ndarray:
-    """``exp(F T)`` of Eq. 5.37-5.42 (and the sensors' kinematic rows, e.g. 5.59), kept
-    for the process by the states' names and the numbers' bytes (``F`` is a function of
-    them: the kinematic rows' sensors are the registry's)."""
-    key = (tuple(kin), np.array([V, th, ctx.T], float).tobytes())
-    hit = _KINEMATIC_PHI.get(key)
-    if hit is None:
-        hit = _exp_kinematic(ctx, kin, V, th)
-        hit.setflags(write=False)
-        if len(_KINEMATIC_PHI) >= _KINEMATIC_PHI_MAX:
-            _KINEMATIC_PHI.pop(next(iter(_KINEMATIC_PHI)), None)
-        _KINEMATIC_PHI[key] = hit
-    return hit
-
-
-def _exp_kinematic(ctx: ReferenceContext, kin: list[str], V: float, th: float) -> np.ndarray:
-    F = np.zeros((len(kin), len(kin)))
-    s, c = math.sin(th), math.cos(th)
-    F[0, 2], F[0, 4] = s, V * c
-    F[1, 2], F[1, 4] = c, -V * s
-    F[2, 3] = 1.0
-    F[4, 5] = 1.0
-    i = len(KINEMATIC)
-    for sensor in ctx.sensors():
-        if sensor.kinematic:
-            sensor.kinematic_F(F, V, th, i)
-            i += len(sensor.kinematic)
-    return expm(F * ctx.T)
-
-
 def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: float,
            constants: Mapping[str, np.ndarray], s_out: int, distinct: bool = True,
            ) -> list[Step]:
@@ -395,7 +358,7 @@ def _steps(ctx: ReferenceContext, kin: list[str], Phi_err: np.ndarray, eps: floa
         kc, tc = int(kin_of[k]), int(th_of[k])
         if kc not in phi_cache:
             phi_cache[kc] = Phi_err.copy()
-            phi_cache[kc][:nk, :nk] = _kinematic_Phi(ctx, kin, V, th + 0.5 * yaw * T)
+            phi_cache[kc][:nk, :nk] = kinematic_Phi(ctx, kin, V, th + 0.5 * yaw * T)
         if tc not in out_cache:                  # the outputs depend on the heading only
             out_cache[tc] = _output_matrices(ctx, k, s_out, m)
         C_r, C_f = out_cache[tc]
