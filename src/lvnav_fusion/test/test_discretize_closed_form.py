@@ -176,7 +176,7 @@ def test_rotation_equals_the_matrix_products_bit_for_bit(preset, overrides):
 
 def test_jittered_steps_equal_the_same_steps_one_at_a_time_and_keep_a_bounded_cache():
     """Every jittered step is a new float: each is computed (not a neighbour's), and
-    only the last CACHE_SIZE are kept (the per-dt cache grew to 4096 entries, ~75 MB)."""
+    only the last CACHE_SIZE are kept (the per-dt cache held up to 4096 entries, ~70 MB)."""
     model = FilterModel.from_config(load_config('sa-on'))
     x = np.zeros(model.n)
     x[2], x[4] = 12.0, 0.6
