@@ -194,11 +194,15 @@ class FusionCore(StartUp, Reordering):
         self._aux.aided_t = float(stamp)
         self._newest = max(self._newest or stamp, stamp)
 
-    def estimate(self) -> Estimate | None:
-        """The current estimate (at the newest applied stamp), or None before start."""
+    def estimate(self, copy: bool = True) -> Estimate | None:
+        """The current estimate (at the newest applied stamp), or None before start.
+        ``copy=False``: ``x`` and ``P`` are the filter's own arrays, not copies, for a
+        caller that only reads them (the node publishing it): they stay as they are, as
+        :class:`NavigationEKF` replaces its arrays and never writes them in place."""
         if not self._aux.initialized:
             return None
-        return Estimate(float(self._aux.t), self.ekf.x.copy(), self.ekf.P.copy(),
+        x, P = self.ekf.x, self.ekf.P
+        return Estimate(float(self._aux.t), x.copy() if copy else x, P.copy() if copy else P,
                         self.model.names, self._aux.omega, self.model.gps_mode,
                         self._aux.frame or 'map')
 

@@ -328,7 +328,7 @@ class EkfNode(Node):
 
     def _publish_estimate(self, arrival: float, update: bool) -> None:
         """Publish the estimate; latency is counted from the last input's arrival."""
-        est = self.core.estimate()
+        est = self.core.estimate(copy=False)     # read here only, then dropped
         if est is None:
             return
         if not math.isfinite(float(est.x.sum()) + float(est.P.sum())):   # any NaN or inf

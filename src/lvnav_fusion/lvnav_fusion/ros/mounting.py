@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from lvnav_sim.config import Config
+
 __all__ = ['MOUNTED_READERS', 'TF_MOUNT_KEY', 'TF_STATIC_INPUT', 'Mount', 'StaticMounts',
            'TfStaticMounts', 'input_prefix', 'quaternion_multiply',
            'static_transform_problem', 'transforms_of']
@@ -103,7 +105,20 @@ class Mount:
     def from_config(cls, cfg: Mapping[str, Any], name: str) -> Mount:
         """The mount from ``/tf_static`` (``fusion.<name>.mount``, a Mount) when ``cfg``
         has one, else ``fusion.<name>.mount_{roll,pitch,yaw}_deg`` (identity when
-        ``name`` has none)."""
+        ``name`` has none). A :class:`~lvnav_sim.config.Config` is immutable: its mounts
+        are read once (read for every Imu message; a missing key raises inside it)."""
+        if type(cfg) is not Config:
+            return cls._of(cfg, name)
+        hit = _CONFIG_MOUNTS.get((id(cfg), name))
+        if hit is not None and hit[0] is cfg:
+            return hit[1]
+        if len(_CONFIG_MOUNTS) >= 16:
+            _CONFIG_MOUNTS.clear()
+        mount = _CONFIG_MOUNTS[(id(cfg), name)] = (cfg, cls._of(cfg, name))
+        return mount[1]
+
+    @classmethod
+    def _of(cls, cfg: Mapping[str, Any], name: str) -> Mount:
         try:
             return cfg[TF_MOUNT_KEY.format(name=name)]
         except KeyError:
@@ -137,6 +152,10 @@ class Mount:
             return q_sensor
         x, y, z, w = self.q
         return quaternion_multiply(q_sensor, (-x, -y, -z, w))
+
+
+#: (id of a Config, input name) -> (that Config, its mount): Mount.from_config's.
+_CONFIG_MOUNTS: dict[tuple[int, str], tuple[Config, Mount]] = {}
 
 
 @lru_cache(maxsize=64)
