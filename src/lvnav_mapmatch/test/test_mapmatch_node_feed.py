@@ -57,15 +57,18 @@ def _feed(ros_context, log, map_file, datum, msgs, params) -> Probe:
     return probe
 
 
-def _run(ros_context, tmp_path, oakland_map, params, t0_s=T0_S, keep=lambda k: True):
+def _run(ros_context, tmp_path, oakland_map, params, t0_s=T0_S, keep=lambda k: True,
+         heading_off=lambda k: 0.0):
     """Odometry every 0.1 s along a real road from stamp ``t0_s``, each stamp twice (as
-    ekf_node publishes after each input), the stamps ``k`` with ``keep(k)`` only; returns
-    the probe (poses, ways, diagnostics) and the number of stamps sent."""
+    ekf_node publishes after each input), the stamps ``k`` with ``keep(k)`` only, the
+    heading ``heading_off(k)`` rad off the road's; returns the probe (poses, ways,
+    diagnostics) and the number of stamps sent."""
     rng = np.random.default_rng(11)
     drive = drive_route(random_route(oakland_map, rng, 400.0), 10.0, 0.1)
     sent = [k for k in range(len(drive.t)) if keep(k)]
-    msgs = [_odometry(drive.t[k] + t0_s, *(drive.xy[k] + [1.0, -1.0]), drive.heading_rad[k],
-                      10.0) for k in sent for _ in range(2)]
+    msgs = [_odometry(drive.t[k] + t0_s, *(drive.xy[k] + [1.0, -1.0]),
+                      drive.heading_rad[k] + heading_off(k), 10.0)
+            for k in sent for _ in range(2)]
     d = oakland_map.datum
     probe = _feed(ros_context, tmp_path / 'node.log', OAKLAND_PATH, (d.lat_deg, d.lon_deg),
                   msgs, params)
@@ -97,6 +100,30 @@ def test_the_estimates_taken_are_the_first_of_each_period_of_a_grid_from_stamp_0
     expected = [first_sent.get(5 * (d // 5), 5 * (d // 5)) for d in ds]
     assert ds.tolist() == expected, ds[:12]
     assert 41 in ds                            # a period missing its first stamp was seen
+
+
+@pytest.mark.parametrize('limit_rad, withheld', [(math.radians(30.0), True),
+                                                  (math.pi / 2, False)])
+def test_a_match_across_the_vehicles_heading_is_withheld(ros_context, tmp_path, oakland_map,
+                                                         limit_rad, withheld):
+    """A locked match whose road runs more than ``max_heading_offset_rad`` (default 30 deg)
+    off the moving vehicle's heading, either way along it, cannot be the road it drives on
+    (a junction the matcher has not turned at yet): withheld, counted
+    ``withheld_heading``. pi/2 turns the test off: the same matches are published."""
+    late = 250                                   # from 25 s on, the heading is 50 deg off
+    probe, _ = _run(ros_context, tmp_path, oakland_map,
+                    ['-p', 'match_period_s:=0.5', '-p', f'max_heading_offset_rad:={limit_rad!r}'],
+                    heading_off=lambda k: math.radians(50.0) if k >= late else 0.0)
+    stamps = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec - T0_S
+                       for p in probe.poses])
+    assert (stamps < 25.0).sum() > 20            # published while the heading agrees
+    # (off, the lock lasts 3 matches into the heading error, then the heading cost ends it)
+    if withheld:
+        assert not np.any(stamps >= 25.0)
+        assert int(probe.diag['withheld_heading']) >= 2
+    else:
+        assert (stamps >= 25.0).sum() >= 2
+        assert int(probe.diag['withheld_heading']) == 0
 
 
 def test_only_matches_at_min_confidence_are_published(ros_context, tmp_path, oakland_map):

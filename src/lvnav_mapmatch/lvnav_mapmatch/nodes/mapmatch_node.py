@@ -3,7 +3,9 @@
 Subscribes ``/lvnav/fusion/odometry`` (``nav_msgs/Odometry``, frame ``map``); publishes,
 once locked and confident (the match's confidence at least ``min_confidence``, by default
 the lock's ``lock_confidence``: Section 4.2.3, a wrong road ruins the calibration, so a
-locked match whose rivals have gained is withheld, counted ``withheld_low_confidence``),
+locked match whose rivals have gained is withheld, counted ``withheld_low_confidence``;
+so is one whose road runs more than ``max_heading_offset_rad``, default 30 deg, off the
+moving vehicle's heading, counted ``withheld_heading``: a junction not yet turned at),
 ``/lvnav/mapmatch/pose`` (``geometry_msgs/PoseWithCovarianceStamped``:
 tight across the road, loose along it: the aid ``ekf_node`` fuses), with each pose
 ``/lvnav/mapmatch/way``
@@ -21,7 +23,7 @@ seconds: the first estimate stamped in each period of a grid from stamp 0 is tak
 others in that period are skipped, counted ``skipped``: which estimates are taken does not
 depend on which came first or were lost; ``ekf_node`` publishes after every input, 20-30
 per second of data, more than a matcher at 10x real time keeps up with; 0: every one),
-``min_confidence``. On
+``min_confidence``, ``max_heading_offset_rad`` (pi/2: off). On
 ``/diagnostics`` also ``pose_lag_p50_s``/``p90``/``p99`` (last 1000 poses) and
 ``pose_lag_max_s``: the node clock at publishing minus the pose's stamp (on sim time:
 how far behind the simulation the pose comes). Every
@@ -60,7 +62,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from lvnav_mapmatch.errors import MapMatchError, MatchInputError
 from lvnav_mapmatch.graphml import load_any_map
-from lvnav_mapmatch.matcher import CostMatcher, Match, MatcherParams
+from lvnav_mapmatch.matcher import CostMatcher, Estimate, Match, MatcherParams
 from lvnav_mapmatch.ros.adapters import (
     OdometryRejected,
     SequenceGaps,
@@ -92,6 +94,7 @@ class MapMatchNode(Node):
         self.declare_parameter('queue_depth', 1000)
         self.declare_parameter('match_period_s', 0.0)
         self.declare_parameter('min_confidence', math.nan)   # NaN: lock_confidence
+        self.declare_parameter('max_heading_offset_rad', math.radians(30.0))
         for params in (MatcherParams(), GateParams()):
             for f in fields(params):
                 self.declare_parameter(f.name, getattr(params, f.name))
@@ -112,6 +115,7 @@ class MapMatchNode(Node):
         self.taken_t = -math.inf           # stamp of the last estimate taken (s)
         self.skipped = 0
         self.withheld = 0
+        self.withheld_heading = 0
         self.lag_s: deque[float] = deque(maxlen=1000)   # node clock - pose stamp, s
         self.lag_max_s = 0.0
         self._load()
@@ -121,6 +125,11 @@ class MapMatchNode(Node):
         if not 0.0 <= conf <= 1.0:
             raise MatchInputError(f'parameter min_confidence must be in [0, 1], got {conf}')
         self.min_confidence = conf
+        offset = float(self.get_parameter('max_heading_offset_rad').value)
+        if not 0.0 <= offset <= math.pi / 2:
+            raise MatchInputError('parameter max_heading_offset_rad must be in [0, pi/2] '
+                                  f'(pi/2: off), got {offset}')
+        self.max_heading_offset_rad = offset
         depth = int(self.get_parameter('queue_depth').value)
         if depth < 1:
             raise MatchInputError(f'parameter queue_depth must be >= 1, got {depth}')
@@ -171,6 +180,18 @@ class MapMatchNode(Node):
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _across_the_road(self, est: Estimate, match: Match) -> bool:
+        """The moving vehicle's heading is more than ``max_heading_offset_rad`` off the
+        matched road's direction (either way along it): the match cannot be the road it
+        drives on (a junction the matcher has not yet turned at: the heading cost is
+        de-weighted in turns). Unknown heading, or below ``min_speed_m_s``: no test."""
+        if (est.heading_rad is None or match.road_heading_rad is None
+                or est.speed_m_s is None or est.speed_m_s < self.matcher.p.min_speed_m_s
+                or self.max_heading_offset_rad >= math.pi / 2):
+            return False
+        off = (est.heading_rad - match.road_heading_rad) % math.pi   # either way: mod pi
+        return min(off, math.pi - off) > self.max_heading_offset_rad
 
     def _period_of(self, t: float) -> float:
         """The ``match_period_s`` bin of stamp ``t`` (a grid from stamp 0, so the
@@ -224,6 +245,8 @@ class MapMatchNode(Node):
         self.last = match
         if match.locked and match.confidence < self.min_confidence:
             self.withheld += 1
+        elif match.locked and self._across_the_road(est, match):
+            self.withheld_heading += 1
         elif match.locked:
             out = PoseWithCovarianceStamped()
             out.header.stamp = msg.header.stamp
@@ -300,6 +323,7 @@ class MapMatchNode(Node):
         kv = {'accepted': self.accepted, 'rejected': sum(self.rejected.values()),
               'dropped': self.gaps.lost, 'published_poses': self.published,
               'skipped': self.skipped, 'withheld_low_confidence': self.withheld,
+              'withheld_heading': self.withheld_heading,
               'pose_lag_max_s': round(self.lag_max_s, 3),
               'restarts': self.gate.n_restarts}
         kv.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
