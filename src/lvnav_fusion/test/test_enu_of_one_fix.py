@@ -1,5 +1,6 @@
-"""The ENU conversion of one fix through ``math`` (``lvnav_sim.frames._ecef_of_floats``,
-what ekf_node's GPS reader takes, issue 15 latency) is numpy's formula bit for bit."""
+"""The conversions of one value through ``math`` in ``lvnav_sim.frames`` (ENU of one fix,
+heading/yaw/quaternion of one angle: what ekf_node runs per message, issue 15 latency)
+are numpy's formulas bit for bit."""
 
 import numpy as np
 import pytest
@@ -21,3 +22,24 @@ def test_one_fix_in_floats_converts_as_the_array_formula_bit_for_bit(datum):
                                               np.float64(h), *datum)
         assert fast.shape == numpy_path.shape == (3,)
         assert np.array_equal(fast, numpy_path), (lat, lon, h)
+
+
+def test_heading_yaw_and_quaternion_of_one_float_are_the_array_formulas_bit_for_bit():
+    """The float paths of ``heading_to_yaw``, ``yaw_to_heading``, ``quaternion_from_yaw``
+    and ``yaw_from_quaternion`` (the compass reader, the odometry and /tf of every
+    estimate) give what the same formulas give through numpy."""
+    rng = np.random.default_rng(16)
+    angles = np.concatenate([rng.uniform(-10.0, 10.0, 20000), np.pi * np.arange(-4, 5) / 2,
+                             [np.nextafter(np.pi, 0), -np.pi, 0.0, -0.0]])
+    for a in angles.tolist():
+        arr = np.array([a])
+        assert frames.heading_to_yaw(a) == frames.heading_to_yaw(arr)[0]
+        assert frames.yaw_to_heading(a) == frames.yaw_to_heading(arr)[0]
+        half = 0.5 * a
+        assert frames.quaternion_from_yaw(a) == (0.0, 0.0, float(np.sin(np.array([half]))[0]),
+                                                 float(np.cos(np.array([half]))[0]))
+    for q in rng.normal(size=(20000, 4)).tolist():
+        x, y, z, w = q
+        want = np.arctan2(np.array([2.0 * (w * z + x * y)]),
+                          np.array([1.0 - 2.0 * (y * y + z * z)]))
+        assert frames.yaw_from_quaternion(x, y, z, w) == want[0]

@@ -63,23 +63,27 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray | float:
 
 def heading_to_yaw(heading_rad: ArrayLike) -> np.ndarray:
     """Thesis heading (clockwise from North) -> ROS yaw (CCW from East), rad, wrapped."""
+    if type(heading_rad) is float:      # one value: the same operations without numpy
+        return wrap_angle(math.pi / 2.0 - heading_rad)
     return wrap_angle(np.pi / 2.0 - np.asarray(heading_rad, dtype=float))
 
 
 def yaw_to_heading(yaw_rad: ArrayLike) -> np.ndarray:
     """ROS yaw (CCW from East) -> thesis heading (clockwise from North), rad, wrapped."""
+    if type(yaw_rad) is float:          # one value: the same operations without numpy
+        return wrap_angle(math.pi / 2.0 - yaw_rad)
     return wrap_angle(np.pi / 2.0 - np.asarray(yaw_rad, dtype=float))
 
 
 def quaternion_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
     """A rotation by ``yaw`` about ``z`` as ``(x, y, z, w)``."""
     half = 0.5 * float(yaw_rad)
-    return (0.0, 0.0, float(np.sin(half)), float(np.cos(half)))
+    return (0.0, 0.0, math.sin(half), math.cos(half))     # numpy's scalar sin, cos: libm's
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     """The yaw (rad, CCW about ``z``) of a quaternion ``(x, y, z, w)`` (ZYX convention)."""
-    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def yaw_of(q: Any) -> float:
