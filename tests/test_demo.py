@@ -129,11 +129,11 @@ def test_the_loop_is_closed_and_compared_with_the_open_loop(demo):
     the accuracy the poses declare across the road and below the open loop's.
 
     Issue 13's acceptance, fused within 1.5x of the *matched* RMS, is computed and reported
-    (loop.json ``accepted``, the report's sentence), not asserted: on this drive the matched
-    RMS is bimodal between runs (0.48 m or 1.85 m: whether the matcher holds the old way
-    through the junction at 35 s for four poses, 8-12 m off along that way's loose axis)
-    while the fused RMS at the matches is 0.88-0.89 m in either (docs/demo.md, "Closing
-    the loop")."""
+    (loop.json ``accepted``, the report's sentence), not asserted: with the corner poses
+    withheld (``max_heading_offset_rad``) the fed poses are 0.24 m off on this drive, which
+    the filter weighs with the 2 m they declare (fused 0.68 m: 2.9x); before, the ratio
+    was bimodal between runs, 0.48 or 1.82, on whether four poses at a junction were
+    8-12 m off (docs/demo.md, "What the 1.5x measured")."""
     out, stdout = demo
     loop = json.loads((out / 'report' / 'loop.json').read_text())
     summary = json.loads((out / 'report' / 'summary.json').read_text())

@@ -241,5 +241,6 @@ def markdown(c: dict[str, Any]) -> str:
         f'position). Pose lag behind the simulation (mapmatch_node): p50 '
         f'{m.get("pose_lag_p50_s", "-")} s, p90 {m.get("pose_lag_p90_s", "-")} s, p99 '
         f'{m.get("pose_lag_p99_s", "-")} s, max {m.get("pose_lag_max_s", "-")} s; matches '
-        f'withheld at low confidence: {m.get("withheld_low_confidence", "-")}.', '']
+        f'withheld at low confidence: {m.get("withheld_low_confidence", "-")}, across the '
+        f'vehicle\'s heading: {m.get("withheld_heading", "-")}.', '']
     return '\n'.join(lines)
