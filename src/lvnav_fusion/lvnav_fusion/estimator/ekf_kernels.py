@@ -349,8 +349,9 @@ def _joseph(P: np.ndarray, H: np.ndarray, R: np.ndarray, K: np.ndarray,
 
 def warm() -> None:
     """Compile every kernel (or load it from the disk cache) for the argument types the
-    filter passes: ``make setup`` runs this once, so that the first processes of a fresh
-    clone (two test workers, a node's first message) load instead of compiling."""
+    filter passes, and ``discretize.warm``'s: ``make setup`` runs this once, so that the
+    first processes of a fresh clone (two test workers, a node's first message) load
+    instead of compiling."""
     n = 6
     x, P, none = np.zeros(n), np.eye(n), np.zeros(0)
     propagate_mean(x, 0.0, 0.1, 1.0, np.zeros((0, 3)), np.empty(n))
@@ -361,3 +362,5 @@ def warm() -> None:
     gated_update(x, P, np.eye(1, n), np.eye(1), np.zeros(1), none, False, math.inf,
                  np.zeros(0, np.int64), np.empty(1), np.empty((1, 1)), np.empty((n, 1)),
                  np.empty(n), np.empty((n, n)))
+    from lvnav_fusion.estimator import discretize  # (it imports this module: here, not above)
+    discretize.warm()                            # a new step's discretization

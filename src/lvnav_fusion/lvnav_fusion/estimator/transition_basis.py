@@ -17,8 +17,9 @@ The rotation is ``T~ = D + s E1 + c E2`` (``D`` the identity without the positio
 Each of ``D``, ``E1``, ``E2`` has at most one non-zero (+-1) per row, so ``(A M B)[i, j]
 = a_i b_j M[sigma_A(i), sigma_B(j)]``: every term is a gather of ``M`` with signs
 (:func:`rotation_gather`), the same numbers as the matrix products (which add only exact
-zeros) without their ``n^3`` work. A step not seen yet costs some tens of microseconds;
-the last :data:`CACHE_SIZE` steps are kept.
+zeros) without their ``n^3`` work. A step not seen yet is one compiled call (the closed
+forms and the gather: ``discretize.rotated_bases``, a few microseconds); the last
+:data:`CACHE_SIZE` steps are kept.
 """
 
 from __future__ import annotations
@@ -29,18 +30,16 @@ import numpy as np
 
 from lvnav_fusion.estimator.discretize import (
     KINEMATIC_ENTRIES,
+    OTHER,
     block_leaves,
-    kinematic_entries,
     leaf_function,
+    leaf_row,
+    rotated_bases,
+    scatter,
+    step_values,
 )
 from lvnav_fusion.estimator.state import State
-from lvnav_sim.processes import (
-    ErrorProcess,
-    FirstOrderGaussMarkov,
-    RandomConstant,
-    RandomWalk,
-    SecondOrderGaussMarkov,
-)
+from lvnav_sim.processes import ErrorProcess
 
 __all__ = ['CACHE_SIZE', 'TransitionBasis', 'rotation_gather']
 
@@ -90,15 +89,6 @@ def rotation_gather(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     return G[0], S[0], G[1], S[1], Gb, Sb
 
 
-def _key(proc: ErrorProcess, i: int) -> str:
-    """Equal for processes of the known kinds with equal parameters (their dataclass
-    ``repr``: the parameters, floats exactly); unique for any other kind."""
-    return repr(proc) if type(proc) in _KNOWN else f'#{i}'
-
-
-_KNOWN = (RandomWalk, RandomConstant, FirstOrderGaussMarkov, SecondOrderGaussMarkov)
-
-
 class TransitionBasis:
     """The discrete transition of one state layout (module docstring).
 
@@ -112,36 +102,36 @@ class TransitionBasis:
     def __init__(self, n: int, tau_a: float, sqrt_qa: float, sqrt_qb: float,
                  gyro_psd: float, blocks: Sequence[tuple[slice, ErrorProcess]]) -> None:
         self.n = n
-        self._kin = (float(tau_a), float(sqrt_qa), float(sqrt_qb))
-        self._gyro_psd = float(gyro_psd)
         leaves = [leaf for sl, proc in blocks for leaf in block_leaves(proc, sl.start)]
-        distinct: dict[str, int] = {}          # equal processes (the GPS axes) computed once
-        self._of_leaf = tuple(distinct.setdefault(_key(proc, i), len(distinct))
-                              for i, (_, proc) in enumerate(leaves))
-        self._leaves = tuple(leaf_function(leaves[self._of_leaf.index(u)][1])
-                             for u in range(len(distinct)))
+        self._kin = np.array([tau_a, sqrt_qa, sqrt_qb, gyro_psd], dtype=float)
+        self._leaves = np.array([leaf_row(proc) for _, proc in leaves],
+                                dtype=float).reshape(-1, 4)
         nn = n * n
         # where each value of _values goes in the local vector: (P0, P1, Q0, Q1, Q2, b0, b1)
         pos = [piece * nn + i * n + j if piece < _PIECES else _PIECES * nn + (piece - _PIECES)
                * n + i for piece, i, j in KINEMATIC_ENTRIES]
+        other = []                                     # kinds without a closed form
         for start, leaf in leaves:                        # Phi into P0, then Q into Q0
             m = leaf.n_states
+            if leaf_row(leaf)[0] == OTHER:
+                other.append((len(pos), m * m, leaf_function(leaf)))
             block = [(start + i) * n + start + j for i in range(m) for j in range(m)]
             pos += [_P0 * nn + f for f in block] + [_Q0 * nn + f for f in block]
+        self._other = tuple(other)
         self._pos = np.array(pos, dtype=np.intp)
         self._gather = rotation_gather(n)
         self._moves = self._sparse_moves()
+        self._ends = (12 * nn, 30 * nn, 30 * nn + 6 * n)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def _values(self, dt: float) -> list[float]:
-        """The closed-form entries over ``dt``, in the order of ``_pos``."""
-        vals = kinematic_entries(dt, *self._kin, self._gyro_psd / dt)
-        done = [leaf(dt) for leaf in self._leaves]
-        for u in self._of_leaf:
-            phi, q = done[u]
-            vals += phi
-            vals += q
-        return vals
+    def _values(self, dt: float) -> np.ndarray:
+        """The closed-form entries over ``dt``, in the order of ``_pos``
+        (``discretize.step_values``, the kinds without a closed form by their Van Loan)."""
+        v = step_values(float(dt), self._kin, self._leaves)
+        for o, mm, fn in self._other:
+            phi, q = fn(dt)
+            v[o:o + mm], v[o + mm:o + 2 * mm] = phi, q
+        return v
 
     def local(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(M, b)``: the pieces ``P0, P1, Q0, Q1, Q2`` (5, n, n) and ``b0, b1`` (2, n)
@@ -151,12 +141,13 @@ class TransitionBasis:
         out[self._pos] = self._values(dt)
         return out[:-2 * n].reshape(_PIECES, n, n), out[-2 * n:].reshape(2, n)
 
-    def _sparse_moves(self) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
-        """:meth:`rotate` applied to the entries' numbers instead of their values: for
-        each of its two products (``b``'s with the first), ``(target, entry, sign)`` of
-        every non-zero it moves, so that the bases (``phi_b, q_b, b_b`` one after the
-        other) are ``out[target] (+)= sign * values[entry]``: the same numbers as
-        :meth:`rotate`, without moving the zeros."""
+    def _sparse_moves(self) -> np.ndarray:
+        """:meth:`rotate` applied to the entries' numbers instead of their values: rows
+        ``(target, entry, sign)`` of every non-zero its first product (``b``'s with it),
+        then its second, moves, so that the bases (``phi_b, q_b, b_b`` one after the
+        other) are ``out[target] += sign * values[entry]`` in that order from zeros
+        (``discretize.scatter``): the same numbers as :meth:`rotate`, without moving the
+        zeros."""
         n, nn = self.n, self.n * self.n
         G1, S1, G2, S2, Gb, Sb = self._gather
         ids = np.zeros(_PIECES * nn + 2 * n, dtype=np.intp)
@@ -167,24 +158,24 @@ class TransitionBasis:
             got = np.concatenate([g.reshape(-1) for g, _ in parts])
             sign = np.concatenate([np.broadcast_to(s, g.shape).reshape(-1) for g, s in parts])
             target = np.flatnonzero((got > 0) & (sign != 0.0))
-            moves.append((target, got[target] - 1, sign[target]))
-        return tuple(moves)
+            moves.append(np.column_stack([target, got[target] - 1, sign[target]]))
+        return np.ascontiguousarray(np.concatenate(moves), dtype=np.int64)
 
     def rotated(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(phi_b (12, n^2), q_b (18, n^2), b_b (6, n))``: :meth:`local` rotated by the
         heading as bases in ``(1, s, c, s^2, s c, c^2)`` (times ``1, V, V^2``), kept for
-        the last :data:`CACHE_SIZE` steps (equal to :meth:`rotate` of :meth:`local`)."""
+        the last :data:`CACHE_SIZE` steps (equal to :meth:`rotate` of :meth:`local`). A
+        new step is one compiled call (``discretize.rotated_bases``)."""
         cache = self._cache
         hit = cache.get(dt)
         if hit is None:
-            v = np.array(self._values(dt))
-            (t1, e1, s1), (t2, e2, s2) = self._moves
-            n, nn = self.n, self.n * self.n
-            out = np.zeros(30 * nn + 6 * n)
-            out[t1] = s1 * v[e1]
-            out[t2] += s2 * v[e2]
-            hit = (out[:12 * nn].reshape(12, nn), out[12 * nn:30 * nn].reshape(18, nn),
-                   out[30 * nn:].reshape(6, n))
+            e1, e2, e3 = self._ends
+            if self._other:
+                out = scatter(self._values(dt), self._moves, e3)
+            else:
+                out = rotated_bases(float(dt), self._kin, self._leaves, self._moves, e3)
+            hit = (out[:e1].reshape(12, -1), out[e1:e2].reshape(18, -1),
+                   out[e2:].reshape(6, -1))
             if len(cache) >= CACHE_SIZE:
                 del cache[next(iter(cache))]             # the oldest step
             cache[dt] = hit
