@@ -100,6 +100,14 @@ def test_gate_uses_the_chi_square_quantile_of_the_measurement_dimension():
     assert not gate(np.array([2.5, 0.0]), np.eye(2), 0.95)[2]
 
 
+@pytest.mark.parametrize('dof', [1, 2, 3, 6])
+def test_the_gate_threshold_is_scipys_chi_square_quantile_to_the_bit(dof):
+    from scipy.stats import chi2
+
+    for p in (0.5, 0.9, 0.95, 0.99, 0.997, 0.9973, 0.9999, 1 - 1e-9):
+        assert chi2_threshold(p, dof) == float(chi2.ppf(p, dof))
+
+
 def test_nis_of_a_singular_innovation_covariance_is_infinite():
     assert nis(np.array([1.0, 1.0]), np.zeros((2, 2))) == float('inf')
 

@@ -76,9 +76,11 @@ def chi2_threshold(probability: float, dof: int) -> float:
         raise ValueError(f'degrees of freedom must be >= 1, got {dof}')
     if probability >= 1.0:
         return float('inf')
-    from scipy.stats import chi2  # here: scipy.stats costs ~1 s at every process start
+    # scipy.stats.chi2.ppf's own formula (its _ppf, loc 0, scale 1: the same bits, a
+    # test compares): importing scipy.stats cost every process that builds a filter ~1 s
+    from scipy.special import gammaincinv
 
-    return float(chi2.ppf(probability, dof))
+    return float(2.0 * gammaincinv(0.5 * dof, probability))
 
 
 def _as_vector(innovation: np.ndarray) -> np.ndarray:
