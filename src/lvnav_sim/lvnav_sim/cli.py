@@ -22,7 +22,7 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 from typing import NoReturn
 
 from lvnav_sim.errors import LvnavSimError, one_line
@@ -79,8 +79,22 @@ def positive(text: str) -> float:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the top-level parser with every registered subcommand."""
+def _commands() -> dict[str, EntryPoint]:
+    """The registered subcommands' entry points by name (the first of a name: the same
+    package may be visible twice on sys.path)."""
+    out: dict[str, EntryPoint] = {}
+    for entry in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        out.setdefault(entry.name, entry)
+    return out
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """Build the top-level parser. With ``argv`` naming a registered subcommand first,
+    only that one is loaded (a subcommand's module imports its package: all of them
+    cost every command ~1 s); otherwise (``--help``, no or an unknown command) all."""
+    commands = _commands()
+    first = next(iter(argv), None) if argv else None
+    wanted = [first] if first in commands else sorted(commands)
     parser = Parser(
         prog='lvnav',
         description='lvnav: land-vehicle navigation (GPS / dead reckoning) '
@@ -88,13 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog='exit codes: ' + '; '.join(f'{k} {v}' for k, v in EXIT_CODES.items()),
     )
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND')
-    seen: set[str] = set()
-    for entry in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
-        if entry.name in seen:  # the same package visible twice on sys.path
-            continue
-        seen.add(entry.name)
-        register = entry.load()
-        register(subparsers)
+    for name in wanted:
+        commands[name].load()(subparsers)
     return parser
 
 
@@ -107,7 +116,8 @@ def input_errors(args: argparse.Namespace) -> tuple[type[BaseException], ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``lvnav COMMAND ...``; returns the process exit code (:data:`EXIT_CODES`)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if getattr(args, 'func', None) is None:
         parser.print_help()
