@@ -11,6 +11,10 @@
   ``ekf_cycles_jittered``: ``ekf_cycles`` with the steps of real stamps, 0.1 s
   ``(1 + 0.01 u)``, ``u`` uniform(-1, 1) seeded (every step a float not seen before:
   the discretization computed each cycle, not looked up); baseline ``ekf_cycles``.
+  ``ekf_transition_new_step``: the cost of that discretization alone, the rotation bases
+  of a step not seen before (``FilterModel._rotation_basis``: closed forms and gather in
+  one compiled call, ``estimator/discretize.py``), best of three rounds of 20,000 steps;
+  baseline the same for the step seen before (a cache lookup).
   Each the best of three rounds, the four alternated in each round; the 'what' text
   gives the rate in CPU time too (the process's own time: fairer on a loaded machine).
   The filter's arithmetic is compiled (``estimator/ekf_kernels.py``, numba).
@@ -34,6 +38,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -84,6 +89,23 @@ def _jittered_steps(n: int) -> list[float]:
     uniform in (-1, 1), seeded: every step a float not seen before."""
     u = np.random.default_rng(2).uniform(-1.0, 1.0, n)
     return (0.1 * (1.0 + 0.01 * u)).tolist()
+
+
+def _new_step_us(rounds: int = 3) -> tuple[float, float]:
+    """``(us per new step, us per step seen before)`` of ``FilterModel._rotation_basis``
+    on the sa-on model, each the best of ``rounds`` rounds of 20,000 calls."""
+    model = FilterModel.from_config(load_config('sa-on'))
+    steps = _jittered_steps(20000 * (rounds + 1))
+    same = [0.1] * 20000
+    best = [math.inf, math.inf]
+    for r in range(rounds + 1):               # the first round loads the kernels
+        for i, dts in enumerate((steps[r * 20000:(r + 1) * 20000], same)):
+            t0 = time.perf_counter()
+            for dt in dts:
+                model._rotation_basis(dt)
+            if r:
+                best[i] = min(best[i], (time.perf_counter() - t0) / len(dts) * 1e6)
+    return best[0], best[1]
 
 
 def _cycles(rounds: int = 3) -> tuple[list[float], int]:
@@ -232,6 +254,11 @@ def run() -> dict[str, dict]:
                                            '(1 + 0.01 u), u uniform(-1, 1): every step new '
                                            f'(real stamps; {jit_cpu:,.0f} per CPU s); '
                                            'baseline ekf_cycles, fixed 0.1 s'}}
+    new_us, seen_us = _new_step_us()
+    out['ekf_transition_new_step'] = {
+        'value': new_us, 'unit': 'us', 'baseline': seen_us, 'ratio': new_us / seen_us,
+        'what': 'rotation bases of a step not seen before (closed forms + gather, one '
+                'compiled call; sa-on, 11 states); baseline the step seen before (cached)'}
     out.update(_jit_cost())
     out.update(_montecarlo())
     seconds, n = _offline_hour()

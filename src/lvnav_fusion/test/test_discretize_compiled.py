@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from lvnav_fusion.estimator.filter_model import FilterModel
-from lvnav_fusion.estimator.transition_basis import TransitionBasis
+from lvnav_fusion.estimator.transition_basis import CACHE_SIZE, TransitionBasis
 from lvnav_sim.config import load_config
 from lvnav_sim.processes import ErrorProcess, RandomWalk
 
@@ -64,6 +64,22 @@ def test_compiled_new_steps_equal_the_same_closed_forms_interpreted(tmp_path):
                 assert np.array_equal(got, want), (
                     f'{name}, dt {dt:.6g}, basis {k}: max relative difference '
                     f'{np.max(np.abs(got - want) / np.maximum(np.abs(want), 1e-300)):.2e}')
+
+
+def test_bases_a_caller_holds_are_not_written_over_by_new_steps():
+    """A new step writes into the oldest step's arrays only when nothing else holds them:
+    a whole triple, one array of it, or a view of one kept across many new steps stays."""
+    model = FilterModel.from_config(load_config('sa-on'))
+    triple = model._rotation_basis(0.5)
+    q_b = model._rotation_basis(0.6)[1]
+    row = model._rotation_basis(0.7)[1][0]
+    want = ([a.copy() for a in triple], q_b.copy(), row.copy())
+    for dt in 0.1 + 1e-4 * np.arange(5 * CACHE_SIZE):
+        model._rotation_basis(float(dt))
+    assert all(np.array_equal(a, b) for a, b in zip(triple, want[0], strict=True))
+    assert np.array_equal(q_b, want[1]) and np.array_equal(row, want[2])
+    fresh = FilterModel.from_config(load_config('sa-on'))
+    assert np.array_equal(q_b, fresh._rotation_basis(0.6)[1])
 
 
 class _Damped(ErrorProcess):

@@ -81,6 +81,15 @@ def _exp_sum_tables(*rows: tuple[tuple[Fraction | int, int, int], ...]
 
 
 @_compiled
+def _power(x: float, p: int) -> float:
+    """``x^p`` as ``p`` products (cheaper than ``pow``, the same compiled and interpreted)."""
+    out = 1.0
+    for _ in range(p):
+        out *= x
+    return out
+
+
+@_compiled
 def _exp_sums(x: float, written: np.ndarray, coeffs: np.ndarray, series: np.ndarray,
               out: np.ndarray) -> None:
     """``out[i]`` = sum ``i`` of :func:`_exp_sum_tables`' at ``x``: as written for ``x >=
@@ -95,14 +104,14 @@ def _exp_sums(x: float, written: np.ndarray, coeffs: np.ndarray, series: np.ndar
             acc = 0.0
             for j in range(p0 + k - 1, p0 - 1, -1):
                 acc = acc * x + coeffs[i, j]
-            out[i] = acc * x ** float(p0)
+            out[i] = acc * _power(x, p0)
         return
     e1, e2 = math.exp(-x), math.exp(-2.0 * x)
     for i in range(out.shape[0]):
         acc = 0.0
         for t in range(written.shape[1]):
             c, p, k = written[i, t, 0], written[i, t, 1], written[i, t, 2]
-            acc += c * x ** p * (1.0 if k == 0.0 else (e1 if k == 1.0 else e2))
+            acc += c * _power(x, int(p)) * (1.0 if k == 0.0 else (e1 if k == 1.0 else e2))
         out[i] = acc
 
 
@@ -170,16 +179,18 @@ def kinematic_values(dt: float, tau: float, sqrt_qa: float, sqrt_qb: float, g: f
     t3 = t2 * tau
     q_sv, q_sa, q_va = qa * (t2 * t2) * sv, qa * t3 * sa, qa * t2 * va
     hdt2 = 0.5 * dt * dt                          # b1's cross-track entry
-    q_tb = -qb * dt ** 2.0 / 2.0
-    q1_ct = qb * dt ** 4.0 / 8.0 + g * (dt * hdt2)
-    q1_cb = -qb * dt ** 3.0 / 6.0
+    dt2 = dt * dt
+    dt3, dt4 = dt2 * dt, dt2 * dt2
+    q_tb = -qb * dt2 / 2.0
+    q1_ct = qb * dt4 / 8.0 + g * (dt * hdt2)
+    q1_cb = -qb * dt3 / 6.0
     v[0], v[1], v[2], v[3], v[4], v[5] = 1.0, 1.0, 1.0, math.exp(-dt / tau), 1.0, 1.0
     v[6], v[7], v[8], v[9], v[10], v[11] = dt, t2 * s_a, -tau * em1, -dt, dt, -0.5 * dt * dt
     v[12], v[13], v[14], v[15], v[16] = qa * (t3 * t2) * ss, q_sv, q_sv, q_sa, q_sa
     v[17], v[18], v[19], v[20] = qa * t3 * vv, q_va, q_va, qa * tau * aa
-    v[21], v[22], v[23] = qb * dt ** 3.0 / 3.0 + g * (dt * dt), q_tb, q_tb
+    v[21], v[22], v[23] = qb * dt3 / 3.0 + g * dt2, q_tb, q_tb
     v[24], v[25], v[26], v[27], v[28] = qb * dt, q1_ct, q1_ct, q1_cb, q1_cb
-    v[29] = qb * dt ** 5.0 / 20.0 + g * (hdt2 * hdt2)
+    v[29] = qb * (dt4 * dt) / 20.0 + g * (hdt2 * hdt2)
     v[30], v[31] = dt, hdt2
 
 
@@ -294,21 +305,22 @@ def step_values(dt: float, kin: np.ndarray, leaves: np.ndarray) -> np.ndarray:
 
 
 @_compiled
-def scatter(v: np.ndarray, moves: np.ndarray, size: int) -> np.ndarray:
-    """``out`` (size,) zeros, then ``out[t] += sign * v[e]`` for each row ``(t, e, sign)``
-    of ``moves`` in order (``TransitionBasis``' rotation of the entries)."""
-    out = np.zeros(size)
+def scatter(v: np.ndarray, moves: np.ndarray, out: np.ndarray) -> None:
+    """``out[t] += sign * v[e]`` for each row ``(t, e, sign)`` of ``moves`` in order, from
+    ``out[t] = 0`` (``TransitionBasis``' rotation of the entries; ``out`` zero elsewhere
+    already, a buffer of the same layout's earlier step or new zeros)."""
+    for r in range(moves.shape[0]):
+        out[moves[r, 0]] = 0.0
     for r in range(moves.shape[0]):
         out[moves[r, 0]] += moves[r, 2] * v[moves[r, 1]]
-    return out
 
 
 @_compiled
 def rotated_bases(dt: float, kin: np.ndarray, leaves: np.ndarray, moves: np.ndarray,
-                  size: int) -> np.ndarray:
-    """:func:`scatter` of :func:`step_values`: a new step's bases in one call (a layout
-    without :data:`OTHER` rows)."""
-    return scatter(step_values(dt, kin, leaves), moves, size)
+                  out: np.ndarray) -> None:
+    """:func:`scatter` of :func:`step_values` into ``out``: a new step's bases in one
+    call (a layout without :data:`OTHER` rows)."""
+    scatter(step_values(dt, kin, leaves), moves, out)
 
 
 def leaf_function(proc: ErrorProcess) -> Callable[[float], tuple[list[float], list[float]]]:
@@ -356,5 +368,5 @@ def warm() -> None:
     moves = np.zeros((1, 3), dtype=np.int64)
     kinematic_values(0.1, 1.0, 1.0, 1.0, 0.0, np.empty(len(KINEMATIC_ENTRIES)))
     leaf_values(0.1, leaves, np.empty(8), 0)
-    scatter(step_values(0.1, kin, leaves), moves, 1)
-    rotated_bases(0.1, kin, leaves, moves, 1)
+    scatter(step_values(0.1, kin, leaves), moves, np.zeros(1))
+    rotated_bases(0.1, kin, leaves, moves, np.zeros(1))

@@ -24,6 +24,7 @@ forms and the gather: ``discretize.rotated_bases``, a few microseconds); the las
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -43,8 +44,10 @@ from lvnav_sim.processes import ErrorProcess
 
 __all__ = ['CACHE_SIZE', 'TransitionBasis', 'rotation_gather']
 
-#: Steps whose bases are kept (a fixed rate needs one; jittered stamps never repeat).
-CACHE_SIZE = 128
+#: Steps whose bases are kept (a fixed rate needs one; jittered stamps never repeat). Few:
+#: a new step costs a few microseconds, and the covariance step reads ~30 kB of bases
+#: faster from eight arrays written over in turn (in the processor's cache) than from 128.
+CACHE_SIZE = 8
 _PIECES = 5                          # P0, P1, Q0, Q1, Q2
 _P0, _Q0 = 0, 2
 _POS = (int(State.PX), int(State.PY))
@@ -87,6 +90,16 @@ def rotation_gather(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     Gb = np.array([sigma for sigma, _ in sides])
     Sb = np.array([a for _, a in sides])
     return G[0], S[0], G[1], S[1], Gb, Sb
+
+
+def _unheld(bases: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
+    """Whether nothing but the caller's one name holds ``bases``, its arrays or any view
+    of their memory (CPython reference counts: the tuple's, that name, this parameter and
+    ``getrefcount``'s argument; an array's, the tuple and the argument; the buffer's, the
+    three arrays (every view's ``base``) and the argument)."""
+    return (sys.getrefcount(bases) == 3 and sys.getrefcount(bases[0])
+            == sys.getrefcount(bases[1]) == sys.getrefcount(bases[2]) == 2
+            and sys.getrefcount(bases[0].base) == 4)
 
 
 class TransitionBasis:
@@ -164,22 +177,33 @@ class TransitionBasis:
     def rotated(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(phi_b (12, n^2), q_b (18, n^2), b_b (6, n))``: :meth:`local` rotated by the
         heading as bases in ``(1, s, c, s^2, s c, c^2)`` (times ``1, V, V^2``), kept for
-        the last :data:`CACHE_SIZE` steps (equal to :meth:`rotate` of :meth:`local`). A
-        new step is one compiled call (``discretize.rotated_bases``)."""
+        the last :data:`CACHE_SIZE` steps (equal to :meth:`rotate` of :meth:`local`).
+
+        A new step is one compiled call (``discretize.rotated_bases``), written into the
+        arrays of the oldest step kept when nothing else holds them (only its non-zeros
+        rewritten: the arrays stay in the processor's cache, where ~30 kB of new zeros
+        a step, read back by the covariance step, cost more than the discretization)."""
         cache = self._cache
         hit = cache.get(dt)
         if hit is None:
-            e1, e2, e3 = self._ends
+            hit = self._oldest() if len(cache) >= CACHE_SIZE else None
+            if hit is None:
+                out = np.zeros(self._ends[2])
+                e1, e2, _ = self._ends
+                hit = (out[:e1].reshape(12, -1), out[e1:e2].reshape(18, -1),
+                       out[e2:].reshape(6, -1))
             if self._other:
-                out = scatter(self._values(dt), self._moves, e3)
+                scatter(self._values(dt), self._moves, hit[0].base)
             else:
-                out = rotated_bases(float(dt), self._kin, self._leaves, self._moves, e3)
-            hit = (out[:e1].reshape(12, -1), out[e1:e2].reshape(18, -1),
-                   out[e2:].reshape(6, -1))
-            if len(cache) >= CACHE_SIZE:
-                del cache[next(iter(cache))]             # the oldest step
+                rotated_bases(float(dt), self._kin, self._leaves, self._moves, hit[0].base)
             cache[dt] = hit
         return hit
+
+    def _oldest(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The oldest step's bases, dropped from the cache: to be written over, unless
+        something else still holds them (then None)."""
+        old = self._cache.pop(next(iter(self._cache)))
+        return old if _unheld(old) else None
 
     def rotate(self, M: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The bases of :meth:`rotated` from local pieces ``M`` (5, n, n), ``b`` (2, n)."""
