@@ -26,9 +26,15 @@ from typing import Any
 
 from lvnav_sim.config import ConfigError
 
-__all__ = ['NEXT_STAMP_FRACTION', 'NODE_RANGES', 'InputMerge', 'node_parameter']
+__all__ = ['NEXT_STAMP_FRACTION', 'NODE_RANGES', 'ROUNDING_S', 'InputMerge', 'node_parameter']
 
 NEXT_STAMP_FRACTION = 0.98  # of a kind's period: when its next stamp can come at the earliest
+#: Tolerance of :meth:`InputMerge.release` (s): a stamp at the horizon exactly, which the
+#: float rounding of integer nanoseconds (and of the period) can put an ulp above it, is
+#: released (an ulp of a wall time in seconds is ~0.24 us; 1 us is nothing against 2 % of
+#: any sensor's period). Without it a gyro sample 0.98 s after a 1 Hz fix could wait for
+#: the next fix.
+ROUNDING_S = 1e-6
 # ekf_node's merge parameters (s): default and allowed range, checked at start
 # (ConfigError: exit 2)
 NODE_RANGES = {'input_merge_max_wait_s': (2.0, 0.01, 3600.0),
@@ -110,8 +116,10 @@ class InputMerge:
         return min(horizons, default=math.inf)
 
     def release(self, horizon: float) -> Iterator[Any]:
-        """Remove and yield the waiting items stamped at or before ``horizon``, in stamp
-        order (``math.inf``: all of them, the flush); each leaves as it is yielded."""
+        """Remove and yield the waiting items stamped at or before ``horizon`` (within
+        :data:`ROUNDING_S`), in stamp order (``math.inf``: all of them, the flush); each
+        leaves as it is yielded."""
+        horizon += ROUNDING_S
         while self._heap and self._heap[0][0] <= horizon:
             yield heapq.heappop(self._heap)[2]
 
