@@ -3,14 +3,20 @@
 Every block of Eq. 5.3-5.16 is discretized in closed form: ``Phi = exp(F dt)`` is written
 out, and ``Q = int_0^dt phi(u) q phi(u)^T du`` (``phi`` the impulse response of the
 driving noise) is an integral of polynomials times ``exp(-k u)``, written once as a sum of
-terms ``c x^p exp(-k x)`` of the step in time constants (:class:`_ExpSums`). Those sums
-cancel in their low powers for short steps, so below one time constant they are evaluated
-as their Taylor series (derived from the same terms, in exact rationals), above it as
-written. Both agree with the Van Loan discretization to rounding (the tests compare); a
-whole step costs a few microseconds, so jittered real-world stamps cost no more than a
-fixed rate. The kinematic block's local (along/cross-track) form depends only on ``dt``
-and linearly on ``V``; :mod:`lvnav_fusion.estimator.transition_basis` places and rotates
-it by the heading.
+terms ``c x^p exp(-k x)`` of the step in time constants (:func:`_exp_sum_tables`). Those
+sums cancel in their low powers for short steps, so below one time constant they are
+evaluated as their Taylor series (derived from the same terms, in exact rationals), above
+it as written. Both agree with the Van Loan discretization to rounding (the tests
+compare). The kinematic block's local (along/cross-track) form depends only on ``dt`` and
+linearly on ``V``; :mod:`lvnav_fusion.estimator.transition_basis` places and rotates it by
+the heading.
+
+The closed forms are defined once, as compiled kernels (numba, ``ekf_kernels``' style:
+plain floats and arrays, the tables built once per layout in Python): jittered real-world
+stamps make every step a new one, and the whole of it (:func:`rotated_bases`: the entries
+of every block, then the gather of ``transition_basis``) is one call of 2-4 us. The same
+kernels run by the interpreter (``NUMBA_DISABLE_JIT=1``) give the same numbers bit for bit
+(``test_discretize_compiled.py``): no ``pow``, no reordering by the compiler.
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ definition of each model: ``F``, ``G``, ``psd``), discretized exactly for any ``
 in closed form (:mod:`lvnav_fusion.estimator.discretize`), and a rotation by the heading
 (a gather, :mod:`lvnav_fusion.estimator.transition_basis`) gives the exact ``Phi``/``Q``
 of the model linearized at ``(V, theta_mid)`` for any speed and heading: a step not seen
-yet (real-world stamp jitter) costs tens of microseconds.
+yet (real-world stamp jitter) is one compiled call of a few microseconds.
 
 Measurements: ``h(x)`` and ``H`` of a kind from :meth:`FilterModel.measure`, its
 default covariance from :meth:`FilterModel.default_R`: lookups of the kind's sensor
