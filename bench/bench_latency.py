@@ -22,7 +22,8 @@
   second run with ``publish_tf:=false`` (what TF costs). ``latency_load_average``: the
   machine's 1-minute load average at the end (the load behind the numbers).
   Needs the ROS environment (``make bench`` runs inside the network namespace); skipped
-  with a note otherwise.
+  with a note otherwise. The probe starts 1 s (``SETTLE_S``) after the receiver's
+  subscriptions match, so that it spins when the first sample comes.
 
     python bench/run.py latency     (or python bench/bench_latency.py, or make bench)
 """
@@ -36,6 +37,11 @@ import time
 import numpy as np
 
 SKIPPED: list[str] = []
+#: Seconds between the inputs' subscriptions matching and the first sample (relay and
+#: node alike): a process's subscriptions match before it spins (ekf_node still sets up
+#: its timers and logs), and the first samples published then waited 95-310 ms in some
+#: runs, relay's too (a start-up stall of 0.3 s makes 15 late samples, the p99 itself).
+SETTLE_S = 1.0
 LOG_PATH = None   # set to a Path to keep ekf_node's log
 
 
@@ -117,6 +123,9 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
                           30.0, spin=spin):
             SKIPPED.append(f"{'relay' if relay else 'ekf_node'} did not subscribe within 30 s")
             return None
+        settle = time.monotonic() + SETTLE_S     # the receiver spinning before sample 1
+        while time.monotonic() < settle:
+            spin()
         gc.collect()        # the probe's own collector off while it measures: a full
         gc.freeze()         # pass of this process takes ~100 ms, and the sample in
         gc.disable()        # flight (of the relay or of ekf_node) would carry it
