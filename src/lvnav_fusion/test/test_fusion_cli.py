@@ -61,3 +61,19 @@ def test_a_bag_without_the_inputs_is_a_clear_error(sim_bag, tmp_path):
                                  'odometer.enabled': False})
     with pytest.raises(ValueError, match='none of the input topics'):
         fuse_bag(sim_bag, tmp_path / 'x', cfg)
+
+
+def test_offline_at_equal_stamps_the_input_rate_is_applied_first_as_in_the_node():
+    """``lvnav fuse``'s stamp ordering puts a gyro sample before a compass and a fix of
+    its stamp recorded ahead of it (ekf_node's merge does the same), then keeps the
+    recorded order."""
+    from lvnav_fusion.cli.fuse import _stamp_ordered
+    from lvnav_fusion.estimator.fusion import Measurement
+
+    recorded = [Measurement.of('compass', 1.0, [0.1], np.eye(1)),
+                Measurement.of('gps', 1.0, [1.0, 2.0], np.eye(2)),
+                Measurement.of('gyro', 1.0, [0.01], None),
+                Measurement.of('gyro', 0.9, [0.02], None)]
+    out = [m for m, _ in _stamp_ordered([(m, None) for m in recorded], window_s=2.0)]
+    assert [(m.kind, m.stamp) for m in out] == [('gyro', 0.9), ('gyro', 1.0),
+                                                ('compass', 1.0), ('gps', 1.0)]

@@ -45,6 +45,19 @@ def test_equal_stamps_leave_in_arrival_order():
     assert list(merge.release(1.0)) == ['first', 'second', 'third']
 
 
+def test_at_equal_stamps_the_input_rate_leaves_first_then_arrival_order():
+    """A gyro sample covers the interval ending at its stamp: a compass and a fix at
+    that stamp that came first (the sensors' publishing order) are applied after it, as
+    offline, not predicted with the previous sample's rate."""
+    merge = InputMerge(max_wait_s=2.0, flush_idle_s=0.5)
+    merge.add('compass', 1.0, 'compass')
+    merge.add('gps', 1.0, 'gps')
+    merge.add('odometer', 1.0, 'odometer')
+    merge.add('gyro', 1.0, 'gyro', exogenous=True)
+    merge.add('gyro', 0.9, 'gyro 0.9', exogenous=True)
+    assert list(merge.release(1.0)) == ['gyro 0.9', 'gyro', 'compass', 'gps', 'odometer']
+
+
 def test_a_kind_heard_once_holds_nothing_back():
     merge = InputMerge(max_wait_s=2.0, flush_idle_s=0.5)
     assert merge.horizon() == math.inf

@@ -384,13 +384,15 @@ def _removed_on_damage(bag_out: str | Path) -> Iterator[None]:
 def _stamp_ordered(records, window_s: float):
     """Offline there is no latency to save: hold records ``window_s`` of arrival time
     and release them in stamp order, so the core rarely needs to rewind and replay
-    (the node does replay). Ties keep arrival order."""
-    heap: list[tuple[float, int, Any, float]] = []
+    (the node does replay). Ties: the input rate (the gyro) first, as ekf_node's merge
+    does (its sample covers the interval ending at its stamp), then arrival order."""
+    heap: list[tuple[float, bool, int, Any, float]] = []
     for i, (meas, now) in enumerate(records):
-        heapq.heappush(heap, (meas.stamp, i, meas, now))
+        heapq.heappush(heap, (meas.stamp, not sensors.KINDS[meas.kind].exogenous, i, meas,
+                              now))
         while heap and heap[0][0] < meas.stamp - window_s:
-            _, _, m, t = heapq.heappop(heap)
+            *_, m, t = heapq.heappop(heap)
             yield m, t
     while heap:
-        _, _, m, t = heapq.heappop(heap)
+        *_, m, t = heapq.heappop(heap)
         yield m, t

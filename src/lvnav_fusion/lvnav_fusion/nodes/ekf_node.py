@@ -263,7 +263,8 @@ class EkfNode(Node):
             self._apply_now(name, meas, now, start)     # now (future, or a jump confirmed)
             return
         self.merge.add(name, meas.stamp, (name, meas, start),
-                       holds=meas.kind not in self.core.lag_s)   # lagging: holds nothing
+                       holds=meas.kind not in self.core.lag_s,   # lagging: holds nothing
+                       exogenous=sensors.KINDS[meas.kind].exogenous)
         self._drain(self.merge.horizon(), now)
 
     # -- mounts from /tf_static --------------------------------------------------------------

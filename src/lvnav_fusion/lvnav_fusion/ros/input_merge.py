@@ -66,7 +66,7 @@ class InputMerge:
         self.max_wait_s = float(max_wait_s)
         self.flush_idle_s = float(flush_idle_s)
         self._heap: list[tuple[float, int, Any]] = []
-        self._seq = itertools.count()           # equal stamps: in arrival order
+        self._seq = itertools.count()   # equal stamps: the input rate, then arrival order
         self.latest_by_kind: dict[str, float] = {}
         self.period_by_kind: dict[str, float] = {}
         self._last_input_wall_s = -math.inf
@@ -87,14 +87,18 @@ class InputMerge:
         """``stamp`` is more than ``jump_s`` past every stamp heard (waiting or applied)."""
         return stamp > max(self.latest_by_kind.values(), default=-math.inf) + jump_s
 
-    def add(self, kind: str, stamp: float, item: Any, holds: bool = True) -> None:
+    def add(self, kind: str, stamp: float, item: Any, holds: bool = True,
+            exogenous: bool = False) -> None:
         """Let ``item`` (a record of input ``kind`` stamped ``stamp``, s) wait.
         ``holds=False``: a lagging input (the map-matched pose, computed from the filter's
         own output): it waits in stamp order but never holds the others back (were it
-        to, the filter would wait for a pose that needs the filter's next output)."""
+        to, the filter would wait for a pose that needs the filter's next output).
+        ``exogenous``: the input rate (the gyro), released before the other records of its
+        stamp whatever the arrival order: its sample covers the interval ending at its
+        stamp, so a fix at that stamp must be predicted with it (as offline)."""
         if holds:
             self._note_stamp(kind, stamp)
-        heapq.heappush(self._heap, (stamp, next(self._seq), item))
+        heapq.heappush(self._heap, (stamp, not exogenous, next(self._seq), item))
 
     def _note_stamp(self, kind: str, stamp: float) -> None:
         last = self.latest_by_kind.get(kind)
@@ -121,7 +125,7 @@ class InputMerge:
         leaves as it is yielded."""
         horizon += ROUNDING_S
         while self._heap and self._heap[0][0] <= horizon:
-            yield heapq.heappop(self._heap)[2]
+            yield heapq.heappop(self._heap)[-1]
 
     def restart(self) -> None:
         """Forget every kind's latest stamp and period (the source restarted); records
