@@ -76,30 +76,34 @@ def _header(data: bytes) -> tuple[Any, int] | None:
     return header, frame[1]
 
 
-def _vector3_stamped(data: bytes) -> Any | None:
-    """``geometry_msgs/Vector3Stamped``."""
+def _header_and_doubles(data: bytes, body: struct.Struct) -> tuple[Any, tuple] | None:
+    """The header and the float64 fields after it of a message whose rest is exactly
+    ``body`` (8-aligned), or None when the length is not that."""
     head = _header(data)
     if head is None:
         return None
     header, pos = head
     at = _aligned(pos, 8)
-    if len(data) != at + 24:
+    if len(data) != at + body.size:
+        return None
+    return header, body.unpack_from(data, at)
+
+
+def _vector3_stamped(data: bytes) -> Any | None:
+    """``geometry_msgs/Vector3Stamped``."""
+    read = _header_and_doubles(data, _XYZ)
+    if read is None:
         return None
     T = _types()
-    return T['geometry_msgs/msg/Vector3Stamped'](
-        header, T['geometry_msgs/msg/Vector3'](*_XYZ.unpack_from(data, at)))
+    return T['geometry_msgs/msg/Vector3Stamped'](read[0], T['geometry_msgs/msg/Vector3'](*read[1]))
 
 
 def _imu(data: bytes) -> Any | None:
     """``sensor_msgs/Imu``."""
-    head = _header(data)
-    if head is None:
+    read = _header_and_doubles(data, _IMU)
+    if read is None:
         return None
-    header, pos = head
-    at = _aligned(pos, 8)
-    if len(data) != at + _IMU.size:
-        return None
-    v = _IMU.unpack_from(data, at)
+    header, v = read
     T = _types()
     vector = T['geometry_msgs/msg/Vector3']
     return T['sensor_msgs/msg/Imu'](
