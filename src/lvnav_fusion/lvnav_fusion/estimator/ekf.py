@@ -47,7 +47,13 @@ from typing import Any
 import numpy as np
 
 from lvnav_fusion import sensors
-from lvnav_fusion.estimator.ekf_kernels import FUSED, GATED, covariance_step, gated_update
+from lvnav_fusion.estimator.ekf_kernels import (
+    FUSED,
+    GATED,
+    SIZE,
+    covariance_step,
+    gated_update,
+)
 from lvnav_fusion.estimator.filter_model import FilterModel
 from lvnav_fusion.estimator.innovation import Innovation, chi2_threshold
 from lvnav_sim.frames import wrap_angle
@@ -58,6 +64,7 @@ _F8 = np.dtype(np.float64)
 _LINEAR = np.zeros(0)                            # gated_update's h of a linear kind (H x)
 _empty = np.empty
 _REASONS = {FUSED: '', GATED: 'gate'}            # anything else: 'numerical'
+_new = tuple.__new__                             # a NamedTuple without its __new__'s frame
 
 
 def _floats(a: Any, ndim: int) -> np.ndarray:
@@ -90,6 +97,9 @@ class NavigationEKF:
         self._H: dict[str, tuple[np.ndarray, bool]] = {}   # linear kinds: H, angular
         self._R: dict[str, np.ndarray] = {}
         self._consider: dict[tuple[int, ...], np.ndarray] = {(): np.zeros(0, np.int64)}
+        self._threshold: dict[int, float] = {}   # the gate's per dimension
+        self._basis = model.basis
+        self._nonzeros = model.basis.nonzeros
         self.reset(x0, P0)
 
     # -- state --------------------------------------------------------------------------
@@ -188,11 +198,10 @@ class NavigationEKF:
         dt = self._pending_dt
         if self._pending_x is None or dt <= 0.0:
             return
-        model = self.model
-        phi_b, q_b, b_b = model._rotation_basis(dt)
-        V, th_mid = model.transition_point(self._pending_x, self._pending_turn / dt, dt)
-        P = np.empty_like(self._P)
-        covariance_step(self._P, V, th_mid, phi_b, q_b, b_b, self._pending_noise / (dt * dt), P)
+        V, th_mid = self.model.transition_point(self._pending_x, self._pending_turn / dt, dt)
+        P = _empty(self._P.shape)
+        covariance_step(self._P, V, th_mid, self._basis.flat(dt), self._nonzeros,
+                        self._pending_noise / (dt * dt), P)
         self._P = self.P_prior = P
         self.x_prior = self.x.copy()
         self._pending_x = None
@@ -221,33 +230,51 @@ class NavigationEKF:
             self._propagate_covariance()
         fixed = self._H.get(sensor)        # linear kinds: H does not depend on x
         if fixed is None:
-            h, H = self.model.measure(sensor, self.x, **measure_kwargs)
-            h, H = _floats(h, 1), _floats(H, 2)
-            spec = sensors.kind(sensor)
-            angular = spec.angular
-            if spec.fixed_jacobian:
-                self._H[sensor] = (H, angular)
+            H, angular, h = self._jacobian(sensor, measure_kwargs)
         else:
-            (H, angular), h = fixed, _LINEAR
-        key = consider if type(consider) is tuple else tuple(consider)
+            H, angular, h = fixed
+        idx = self._consider.get(consider) if type(consider) is tuple else None
+        if idx is None:
+            idx = self._consider_index(consider)
+        m = z.shape[0]
+        threshold = self._threshold.get(m)
+        if threshold is None:
+            threshold = self._threshold[m] = chi2_threshold(self.gate_probability, m)
+        n = self.x.shape[0]
+        y, S, K, x, P = _empty(m), _empty((m, m)), _empty((n, m)), _empty(n), _empty((n, n))
+        code, value = gated_update(self.x, self._P, H, R, z, h, angular, threshold, idx,
+                                   y, S, K, x, P)
+        if code == FUSED:
+            self.x, self._P, self.y, self.S, self.K = x, P, y, S, K
+        elif code == SIZE:                 # (the kernel checks the sizes before it reads)
+            raise ValueError(f'{sensor}: a {m}-vector z needs H {m}x{n} and R {m}x{m}, got '
+                             f'H {H.shape}, R {R.shape}')
+        rec = _new(Innovation, (sensor, float(stamp), z, R, y, S, value, threshold,
+                                code == FUSED, _REASONS.get(code, 'numerical')))
+        self.last[sensor] = rec
+        return rec
+
+    def _jacobian(self, sensor: str, measure_kwargs: dict[str, Any]
+                  ) -> tuple[np.ndarray, bool, np.ndarray]:
+        """``(H, angular, h)`` of a kind at the current state (``h`` empty: ``H x``, formed
+        in the update); kept for a kind whose ``H`` does not depend on ``x``."""
+        spec = sensors.kind(sensor)
+        if spec.rows is not None:          # h(x) = H x: the update forms it
+            H = _floats(spec.rows(self.model, self.x, **measure_kwargs), 2)
+            return H, spec.angular, _LINEAR
+        h, H = self.model.measure(sensor, self.x, **measure_kwargs)
+        h, H = _floats(h, 1), _floats(H, 2)
+        if spec.fixed_jacobian:
+            self._H[sensor] = (H, spec.angular, _LINEAR)
+        return H, spec.angular, h
+
+    def _consider_index(self, consider: Any) -> np.ndarray:
+        """The consider states as the kernel's index array (checked, kept per tuple)."""
+        key = tuple(consider)
         idx = self._consider.get(key)
         if idx is None:
             if not all(0 <= i < self.model.n for i in key):
                 raise ValueError(f'consider states must be state indices 0..'
                                  f'{self.model.n - 1}, got {key}')
             idx = self._consider[key] = np.array(key, dtype=np.int64)
-        threshold = chi2_threshold(self.gate_probability, z.shape[0])
-        n, m = self._I.shape[0], z.shape[0]
-        if H.shape != (m, n) or R.shape != (m, m) or h.shape[0] not in (0, m):
-            raise ValueError(f'{sensor}: a {m}-vector z needs H {m}x{n} and R {m}x{m}, got '
-                             f'H {H.shape}, R {R.shape}')  # (the kernel reads unchecked)
-        y, S, K, x, P = _empty(m), _empty((m, m)), _empty((n, m)), _empty(n), _empty((n, n))
-        code, value = gated_update(self.x, self._P, H, R, z, h, angular, threshold, idx,
-                                   y, S, K, x, P)
-        ok = code == FUSED
-        if ok:
-            self.x, self._P, self.y, self.S, self.K = x, P, y, S, K
-        rec = Innovation(sensor, float(stamp), z, R, y, S, value, threshold, ok,
-                         _REASONS.get(code, 'numerical'))
-        self.last[sensor] = rec
-        return rec
+        return idx

@@ -36,7 +36,7 @@ import numpy as np
 
 from lvnav_fusion.estimator.state import State
 
-__all__ = ['FUSED', 'GATED', 'NUMERICAL', 'covariance_step', 'gated_update',
+__all__ = ['FUSED', 'GATED', 'NUMERICAL', 'SIZE', 'covariance_step', 'gated_update',
            'nis_and_inverse', 'propagate_mean', 'transition_weights']
 
 # Literals, not State lookups: a compiled kernel freezes its globals, and its disk cache
@@ -44,8 +44,8 @@ __all__ = ['FUSED', 'GATED', 'NUMERICAL', 'covariance_step', 'gated_update',
 _PX, _PY, _V, _A, _THETA, _BIAS = 0, 1, 2, 3, 4, 5
 assert tuple(map(int, State)) == (_PX, _PY, _V, _A, _THETA, _BIAS)
 
-#: :func:`gated_update`'s outcome codes.
-FUSED, GATED, NUMERICAL = 0, 1, 2
+#: :func:`gated_update`'s outcome codes (``SIZE``: the arrays' sizes do not match).
+FUSED, GATED, NUMERICAL, SIZE = 0, 1, 2, 3
 
 _TWO_PI = 2.0 * math.pi
 
@@ -119,8 +119,8 @@ def transition_weights(V: float, th_mid: float) -> np.ndarray:
 
 
 @_compiled
-def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
-                    q_b: np.ndarray, b_b: np.ndarray, noise: float, out: np.ndarray) -> None:
+def covariance_step(P: np.ndarray, V: float, th_mid: float, bases: np.ndarray,
+                    nonzeros: np.ndarray, noise: float, out: np.ndarray) -> None:
     """``out = Phi P Phi^T + Q`` over one interval (Eq. 2.10), symmetric (one triangle
     computed, ``Q``'s symmetric part); ``out`` (n, n) the caller's (cheaper than a new
     array returned).
@@ -129,29 +129,32 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, phi_b: np.ndarray,
     6, 7, 8] . b_b`` when ``noise`` is not 0: a gyro noise beyond the model's, the ``B Psi
     B^T`` of Eq. 2.28), ``w`` the :func:`transition_weights` at ``(V, th_mid)`` (the
     ``FilterModel.transition_point``) and the bases of ``FilterModel._rotation_basis``:
-    :meth:`FilterModel.transition_at`'s products; ``P`` (n, n).
+    :meth:`FilterModel.transition_at`'s products; ``P`` (n, n). ``bases`` is the three
+    bases one after the other, flat (``phi_b`` (12, n^2), ``q_b`` (18, n^2), ``b_b``
+    (6, n): ``TransitionBasis.flat``), ``nonzeros`` the ascending flat indices of its
+    entries that can be non-zero (``TransitionBasis.nonzeros``: ~70 of ~4,400 at n = 12;
+    every other entry is zero): the sums add the same terms in the same order as the
+    dense products, without the exact zeros (and without reading ~35 kB of them).
     """
     w = transition_weights(V, th_mid)
     n = P.shape[0]
     nn = n * n
+    e1, e2 = 12 * nn, 30 * nn                    # where q_b and b_b begin
     phi = np.zeros(nn)
     q = np.zeros(nn)
-    for k in range(12):
-        wk = w[k]
-        for j in range(nn):
-            phi[j] += wk * phi_b[k, j]
-    for k in range(18):
-        wk = w[k]
-        for j in range(nn):
-            q[j] += wk * q_b[k, j]
+    B = np.zeros(n)
+    for r in range(nonzeros.shape[0]):
+        t = nonzeros[r]
+        if t < e1:
+            phi[t % nn] += w[t // nn] * bases[t]
+        elif t < e2:
+            q[(t - e1) % nn] += w[(t - e1) // nn] * bases[t]
+        elif noise != 0.0:                       # B's weights: w[0, 1, 2, 6, 7, 8]
+            k = (t - e2) // n
+            B[(t - e2) % n] += w[k if k < 3 else k + 3] * bases[t]
     Phi = phi.reshape((n, n))
     Q = q.reshape((n, n))
     if noise != 0.0:
-        B = np.zeros(n)
-        for k in range(6):                       # B's weights: w[0, 1, 2, 6, 7, 8]
-            wk = w[k if k < 3 else k + 3]
-            for j in range(n):
-                B[j] += wk * b_b[k, j]
         for i in range(n):
             for j in range(n):
                 Q[i, j] += noise * (B[i] * B[j])
@@ -239,9 +242,17 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
     states), ``x + K y`` (Eq. 2.8, its heading wrapped), the Joseph form ``(I - K H) P
     (I - K H)^T + K R K^T`` (Eq. 2.29's form of Eq. 2.7), one triangle computed;
     :data:`NUMERICAL` if the new ``x`` or ``P`` is not finite (``x_new``, ``P_new`` then
-    hold them: the caller keeps its own).
+    hold them: the caller keeps its own); :data:`SIZE` (nothing read or written) unless
+    ``H`` is (m, n), ``R`` (m, m), ``h`` (m,) or empty, ``P`` (n, n) and the outputs
+    theirs, ``m, n`` the sizes of ``z`` and ``x``.
     """
     n, m = x.shape[0], z.shape[0]
+    if not (H.shape[0] == m and H.shape[1] == n and R.shape[0] == m and R.shape[1] == m
+            and (h.shape[0] == 0 or h.shape[0] == m) and P.shape[0] == n
+            and P.shape[1] == n and y.shape[0] == m and S.shape[0] == m
+            and S.shape[1] == m and K.shape[0] == n and K.shape[1] == m
+            and x_new.shape[0] == n and P_new.shape[0] == n and P_new.shape[1] == n):
+        return SIZE, math.nan
     _residual(x, H, z, h, angular, y)
     PHT = _times_HT(P, H)
     for r in range(m):                           # H P H^T + R
@@ -268,8 +279,12 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
             s += K[i, r] * y[r]
         x_new[i] = s
     _joseph(P, H, R, K, P_new)
-    if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):
-        return NUMERICAL, value
+    for i in range(n):                           # finite (loops: no temporary arrays)
+        if not math.isfinite(x_new[i]):
+            return NUMERICAL, value
+        for j in range(n):
+            if not math.isfinite(P_new[i, j]):
+                return NUMERICAL, value
     x_new[_THETA] = _wrap(x_new[_THETA])
     return FUSED, value
 
@@ -357,8 +372,8 @@ def warm() -> None:
     propagate_mean(x, 0.0, 0.1, 1.0, np.zeros((0, 3)), np.empty(n))
     transition_weights(1.0, 0.0)                 # FilterModel.transition_weights' entry
     nis_and_inverse(np.zeros(1), np.eye(1))      # innovation.nis' entry
-    covariance_step(P, 1.0, 0.0, np.zeros((12, n * n)), np.zeros((18, n * n)),
-                    np.zeros((6, n)), 0.0, np.empty((n, n)))
+    covariance_step(P, 1.0, 0.0, np.zeros(30 * n * n + 6 * n), np.zeros(0, np.int64), 0.0,
+                    np.empty((n, n)))
     gated_update(x, P, np.eye(1, n), np.eye(1), np.zeros(1), none, False, math.inf,
                  np.zeros(0, np.int64), np.empty(1), np.empty((1, 1)), np.empty((n, 1)),
                  np.empty(n), np.empty((n, n)))

@@ -306,6 +306,12 @@ class FilterModel:
         B = np.dot(w[_B_WEIGHTS], b_b).reshape(n, 1)
         return Phi, Q, B
 
+    @property
+    def basis(self) -> TransitionBasis:
+        """The discrete transition of this state layout as bases in the heading
+        (:class:`TransitionBasis`; the EKF's covariance step reads its ``flat`` bases)."""
+        return self._basis
+
     @staticmethod
     def transition_weights(V: float, th_mid: float) -> np.ndarray:
         """The coefficients of :meth:`_rotation_basis` at ``(V, th_mid)``: ``w = (1, s, c,

@@ -220,7 +220,10 @@ class FusionCore(StartUp, Reordering):
         the EKF's linearization at a changing speed would otherwise learn it from noise
         and shrink its variance). A Schmidt consider update: their gain is zero, the
         Joseph form keeps the covariance exact for that gain."""
-        return self._consider if self._consider and self.unaided(stamp) else ()
+        if not self._consider or self.aiding_timeout_s <= 0.0:      # (unaided, inline)
+            return ()
+        aided = self._aux.aided_t
+        return self._consider if aided is None or stamp - aided > self.aiding_timeout_s else ()
 
     def screen(self, meas: Measurement, now: float | None = None) -> str:
         """``''`` or the reason to reject a record, from the checks that need no other

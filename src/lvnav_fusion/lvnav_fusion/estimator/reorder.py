@@ -47,7 +47,10 @@ class Reordering:
         seen = self._seen.get(kind)
         if seen is None:
             seen = self._seen[kind] = deque(maxlen=self.burst_n)
-        burst = len(seen) == self.burst_n and all(abs(stamp - s) < period for s in seen)
+        # every |stamp - s| < period: the rounded differences are monotone in s, so
+        # the extremes decide (min and max: no generator to run)
+        burst = (len(seen) == self.burst_n and stamp - min(seen) < period
+                 and max(seen) - stamp < period)
         seen.append(stamp)
         return burst
 
@@ -84,7 +87,7 @@ class Reordering:
         self._aux = self._aux.restored(entry.aux)
 
     def _apply_new(self, meas: Measurement) -> PushResult:
-        entry = self._snapshot(meas)
+        entry = Entry(meas, self.ekf.get_state(), self._aux.snapshot())   # (_snapshot)
         entry.result = self._process(meas)
         self._count(meas.kind, entry.result, +1)
         self._history.append(entry)

@@ -71,6 +71,8 @@ class Kind:
     default_cov: Callable[[FilterModel], np.ndarray] | None = None
     angular: bool = False            # residual wrapped into [-pi, pi)
     fixed_jacobian: bool = False         # H does not depend on x (the EKF caches it)
+    rows: Callable[..., np.ndarray] | None = None   # (model, x, **kwargs) -> H of a kind
+    #                                  with h(x) = H x (the EKF forms h in its update)
     record: bool = True              # a fusion input kind (``Measurement.kind``)
     rate_of: str | None = None       # sensor whose ``rate_hz`` bounds it (``too_fast``)
     on_record: Callable[[FusionCore, Measurement], PushResult] = fuse_after_start

@@ -51,6 +51,7 @@ __all__ = ['COUNT_MODULUS', 'PULSE_RATE_WEIGHT', 'SENSOR', 'OdometerParams', 'ph
 COUNT_MODULUS = 2**32
 PULSE_RATE_WEIGHT = 0.1      # smoothing of the pulse rate used as N in Eq. 5.28
 NAME = 'odometer'
+_V, _A = int(State.V), int(State.A)         # plain ints index faster than the enum
 
 
 @dataclass(frozen=True)
@@ -101,8 +102,9 @@ class OdometerReference:
 
 
 # --- measurement models (Eq. 5.28) ----------------------------------------------------------
-def _measure_distance(model: Any, x: np.ndarray, *, pulses: float | None = 0.0,
-                      interval_s: float = 0.0, **_: Any) -> tuple[np.ndarray, np.ndarray]:
+def _distance_row(model: Any, x: np.ndarray, *, pulses: float | None = 0.0,
+                  interval_s: float = 0.0, **_: Any) -> np.ndarray:
+    """``H`` (1, n) of a count's distance (Eq. 5.28), ``h(x) = H x``."""
     p: OdometerParams = model.params[NAME]
     idx = model.index
     T = float(interval_s)
@@ -114,17 +116,21 @@ def _measure_distance(model: Any, x: np.ndarray, *, pulses: float | None = 0.0,
     # filter.odometer_interval_state: start, at its start as Eq. 3.23 and 5.28 print it
     # (+a T^2/2: the count of the T seconds after sample k; the thesis presets).
     half_T2 = (0.5 if p.state_at_start else -0.5) * T * T
-    if pulses is None:
-        N = (float(x[State.V]) * T + half_T2 * float(x[State.A])) / p.scale_m
-    else:
-        N = float(pulses)
-    H = np.zeros((1, model.n))
-    H[0, State.V] = T - p.speed_rate_s * N
-    H[0, State.A] = half_T2
-    if 'odo_sf_bias' in idx:
-        H[0, idx['odo_sf_bias']] = -N
+    N = (float(pulses) if pulses is not None
+         else (float(x[_V]) * T + half_T2 * float(x[_A])) / p.scale_m)
+    H = np.zeros((1, len(idx)))
+    H[0, _V] = T - p.speed_rate_s * N
+    H[0, _A] = half_T2
+    bias = idx.get('odo_sf_bias')
+    if bias is not None:
+        H[0, bias] = -N
     if p.phase:                                 # + d_k-1 (- d_k is the noise)
         H[0, idx['odo_phase']] = 1.0
+    return H
+
+
+def _measure_distance(model: Any, x: np.ndarray, **kwargs: Any) -> tuple[np.ndarray, np.ndarray]:
+    H = _distance_row(model, x, **kwargs)
     return H @ x, H
 
 
@@ -203,7 +209,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
     if not aux.initialized or not model.has('odo_sf_bias'):
         return PushResult(True)
     distance = delta * p.scale_m
-    rec = core.ekf.update(NAME, [distance], meas.cov, stamp=meas.stamp,
+    rec = core.ekf.update(NAME, np.array((distance,)), meas.cov, stamp=meas.stamp,
                           consider=core.consider_states(meas.stamp),
                           pulses=pulses, interval_s=interval)   # Eq. 5.25, 5.28
     if p.phase:                                   # this count's phase d_k (Eq. 3.22)
@@ -240,7 +246,7 @@ class Odometer(Sensor):
 
     name = NAME
     kinds = (
-        Kind(NAME, 1, measure=_measure_distance,
+        Kind(NAME, 1, measure=_measure_distance, rows=_distance_row,
              default_cov=lambda m: np.array([[m.params[NAME].noise_m ** 2]]),
              on_record=_on_count, check=_check_count, linearized=_has_bias,
              linear_args=_linear_args),
