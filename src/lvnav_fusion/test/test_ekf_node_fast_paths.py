@@ -25,7 +25,7 @@ from lvnav_fusion.ros.pacing import IdleGc
 from lvnav_fusion.ros.tf import tf_message_cdr
 from lvnav_sim import frames
 from lvnav_sim.config import load_config
-from lvnav_sim.ros.adapters import covariance_problem
+from lvnav_sim.ros.adapters import covariance_problem, flat_covariance_problem
 
 
 def _numpy_rule(cov):
@@ -68,6 +68,26 @@ def test_covariance_check_gives_numpys_answer_on_3600_matrices():
         found[want] = found.get(want, 0) + 1
     assert set(found) == {None, 'covariance_not_finite', 'covariance_asymmetric',
                           'covariance_negative_variance'}, found
+
+
+def test_flat_covariance_check_of_a_message_field_gives_numpys_answer():
+    """ekf_node checks a message's covariance as its n * n floats (ros/inputs.py)."""
+    found = set()
+    for cov in _matrices():
+        want = _numpy_rule(cov)
+        assert flat_covariance_problem(cov.ravel().tolist(), len(cov)) == want, cov
+        found.add(want)
+    assert len(found) == 4
+    edge = 1.0000000005e-12          # within 1e-12 + 1e-9 |edge| of 0, not within 1e-12
+    for cov in ([[1.0, 0.0], [edge, 1.0]], [[1.0, edge], [0.0, 1.0]],
+                [[2.0, 1e6], [1e6 * (1 + 1.0000000005e-9), 2.0]], [[-0.0]], [[-1e-300]],
+                [[1.0, 0.0, 0.0], [0.0, np.nan, 0.0], [0.0, 0.0, 1.0]]):
+        want = _numpy_rule(cov)
+        assert flat_covariance_problem(np.ravel(cov).tolist(), len(cov)) == want, cov
+        assert covariance_problem(cov) == want, cov
+    assert flat_covariance_problem([], 0) is None
+    with pytest.raises(ValueError, match='square matrix'):
+        covariance_problem(np.zeros((2, 3)))
 
 
 @pytest.mark.parametrize('datum', [(37.4275, -122.1697, 30.0), (-33.9, 151.2, 0.0),

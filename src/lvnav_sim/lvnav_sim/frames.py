@@ -184,6 +184,8 @@ def geodetic_from_enu(east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike,
 def _datum(lat0_deg: float, lon0_deg: float, h0_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The datum's ECEF position and ENU rotation (cached for scalar datums: a node
     converts every fix at one datum; the same arrays, so the same results bit for bit)."""
+    if type(lat0_deg) is type(lon0_deg) is type(h0_m) is float:   # a node's datum (np.ndim
+        return _datum_cached(lat0_deg, lon0_deg, h0_m)   # of a float raises, catches, converts)
     if np.ndim(lat0_deg) == np.ndim(lon0_deg) == np.ndim(h0_m) == 0:
         return _datum_cached(float(lat0_deg), float(lon0_deg), float(h0_m))
     return ecef_from_geodetic(lat0_deg, lon0_deg, h0_m), _enu_rotation(lat0_deg, lon0_deg)

@@ -27,11 +27,11 @@ class Measurement:
 
     @classmethod
     def of(cls, kind: str, stamp: float, value: Any, cov: Any = None) -> Measurement:
-        """Build a record from plain numbers."""
-        v = np.asarray(value, dtype=float)
-        if v.ndim == 0:                     # np.atleast_1d's rule, without its call
-            v = v.reshape(1)
-        c = None if cov is None else np.atleast_2d(np.asarray(cov, dtype=float))
+        """Build a record from plain numbers (``value`` at least 1-d, ``cov`` at least 2-d:
+        np.atleast_1d's and np.atleast_2d's rules, in one numpy call each; an array of
+        floats is used as it is, as np.asarray does)."""
+        v = np.array(value, dtype=float, copy=None, ndmin=1)
+        c = None if cov is None else np.array(cov, dtype=float, copy=None, ndmin=2)
         return cls(kind, float(stamp), v, c)
 
 

@@ -1,6 +1,7 @@
 """Direct decoders of the input messages ``ekf_node`` takes most often (no rclpy): the
 CDR bytes rmw writes (XCDR1, little endian) read with ``struct`` into the same rosbags
-message objects rosbags' generic decoder returns (``lvnav_sim.bagio`` typestore).
+message objects rosbags' generic decoder returns (``lvnav_sim.bagio`` typestore; float64
+arrays, as its, read-only ``np.frombuffer`` views of the bytes).
 
 rosbags' decoder takes ~50-150 us for an ``Imu``, a ``NavSatFix`` or a ``JointState`` in
 a callback after 20 ms of idle (the node's case: its code is no longer in the CPU's
@@ -15,7 +16,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -25,8 +26,29 @@ _ENCAPSULATION = b'\x00\x01\x00\x00'       # CDR, little endian
 _HEAD = struct.Struct('<iII')               # stamp sec, nanosec, length of frame_id (with NUL)
 _U32 = struct.Struct('<I')
 _XYZ = struct.Struct('<3d')
-_IMU = struct.Struct('<37d')                # orientation, cov, angular velocity, cov, accel, cov
-_FIX = struct.Struct('<12d')                # latitude, longitude, altitude, covariance
+_F64 = np.dtype('<f8')
+# Imu after the header (8-aligned): orientation (4 doubles), its covariance (9), angular
+# velocity (3), covariance (9), linear acceleration (3), covariance (9). The scalars are
+# read with struct (the covariances skipped: 72 pad bytes each), the covariances as arrays.
+_IMU_SIZE = 37 * 8
+_IMU_SCALARS = struct.Struct('<4d72x3d72x3d')
+_IMU_COVARIANCES = (4 * 8, 16 * 8, 28 * 8)  # byte offsets of the three covariances
+_FIX = struct.Struct('<3d')                 # latitude, longitude, altitude (then 9 doubles)
+_FIX_SIZE = 12 * 8
+
+
+class _Classes(NamedTuple):
+    """The rosbags message classes the decoders build (looked up once, not per message)."""
+
+    time: Any
+    header: Any
+    vector3: Any
+    quaternion: Any
+    vector3_stamped: Any
+    imu: Any
+    navsat_status: Any
+    navsat_fix: Any
+    joint_state: Any
 
 
 @lru_cache(maxsize=1)
@@ -38,8 +60,14 @@ def _store() -> Any:
     return jazzy_typestore()
 
 
-def _types() -> Any:
-    return _store().types
+@lru_cache(maxsize=1)
+def _classes() -> _Classes:
+    T = _store().types
+    return _Classes(*(T[name] for name in (
+        'builtin_interfaces/msg/Time', 'std_msgs/msg/Header', 'geometry_msgs/msg/Vector3',
+        'geometry_msgs/msg/Quaternion', 'geometry_msgs/msg/Vector3Stamped',
+        'sensor_msgs/msg/Imu', 'sensor_msgs/msg/NavSatStatus', 'sensor_msgs/msg/NavSatFix',
+        'sensor_msgs/msg/JointState')))
 
 
 def _aligned(pos: int, n: int) -> int:
@@ -63,7 +91,7 @@ def _string(data: bytes, pos: int) -> tuple[str, int] | None:
         return None
 
 
-def _header(data: bytes) -> tuple[Any, int] | None:
+def _header(data: bytes, C: _Classes) -> tuple[Any, int] | None:
     """The ``std_msgs/Header`` and the position after it."""
     if len(data) < 16 or data[:4] != _ENCAPSULATION:
         return None
@@ -71,63 +99,65 @@ def _header(data: bytes) -> tuple[Any, int] | None:
     frame = _string(data, 12)
     if frame is None:
         return None
-    T = _types()
-    header = T['std_msgs/msg/Header'](T['builtin_interfaces/msg/Time'](sec, nsec), frame[0])
-    return header, frame[1]
+    return C.header(C.time(sec, nsec), frame[0]), frame[1]
 
 
-def _header_and_doubles(data: bytes, body: struct.Struct) -> tuple[Any, tuple] | None:
-    """The header and the float64 fields after it of a message whose rest is exactly
-    ``body`` (8-aligned), or None when the length is not that."""
-    head = _header(data)
+def _header_and_body(data: bytes, size: int, C: _Classes) -> tuple[Any, int] | None:
+    """The header and the position of the rest of a message whose rest is exactly
+    ``size`` bytes of float64 fields (8-aligned), or None when the length is not that."""
+    head = _header(data, C)
     if head is None:
         return None
-    header, pos = head
-    at = _aligned(pos, 8)
-    if len(data) != at + body.size:
+    at = _aligned(head[1], 8)
+    if len(data) != at + size:
         return None
-    return header, body.unpack_from(data, at)
+    return head[0], at
 
 
 def _vector3_stamped(data: bytes) -> Any | None:
     """``geometry_msgs/Vector3Stamped``."""
-    read = _header_and_doubles(data, _XYZ)
+    C = _classes()
+    read = _header_and_body(data, _XYZ.size, C)
     if read is None:
         return None
-    T = _types()
-    return T['geometry_msgs/msg/Vector3Stamped'](read[0], T['geometry_msgs/msg/Vector3'](*read[1]))
+    return C.vector3_stamped(read[0], C.vector3(*_XYZ.unpack_from(data, read[1])))
+
+
+def _f64s(data: bytes, at: int, n: int) -> np.ndarray:
+    """``n`` float64 at ``at`` as an array over ``data`` (read-only, as rosbags' decoder
+    gives them)."""
+    return np.frombuffer(data, _F64, n, at)
 
 
 def _imu(data: bytes) -> Any | None:
     """``sensor_msgs/Imu``."""
-    read = _header_and_doubles(data, _IMU)
+    C = _classes()
+    read = _header_and_body(data, _IMU_SIZE, C)
     if read is None:
         return None
-    header, v = read
-    T = _types()
-    vector = T['geometry_msgs/msg/Vector3']
-    return T['sensor_msgs/msg/Imu'](
-        header, T['geometry_msgs/msg/Quaternion'](*v[0:4]), np.array(v[4:13]),
-        vector(*v[13:16]), np.array(v[16:25]), vector(*v[25:28]), np.array(v[28:37]))
+    header, at = read
+    v = _IMU_SCALARS.unpack_from(data, at)
+    o, w, a = (_f64s(data, at + offset, 9) for offset in _IMU_COVARIANCES)
+    vector = C.vector3
+    return C.imu(header, C.quaternion(*v[0:4]), o, vector(*v[4:7]), w, vector(*v[7:10]), a)
 
 
 def _navsat_fix(data: bytes) -> Any | None:
     """``sensor_msgs/NavSatFix``."""
-    head = _header(data)
+    C = _classes()
+    head = _header(data, C)
     if head is None:
         return None
     header, pos = head
     service_at = _aligned(pos + 1, 2)
     at = _aligned(service_at + 2, 8)
-    if len(data) != at + _FIX.size + 1:
+    if len(data) != at + _FIX_SIZE + 1:
         return None
     status = struct.unpack_from('<b', data, pos)[0]
     service = struct.unpack_from('<H', data, service_at)[0]
-    v = _FIX.unpack_from(data, at)
-    T = _types()
-    return T['sensor_msgs/msg/NavSatFix'](
-        header, T['sensor_msgs/msg/NavSatStatus'](status, service), v[0], v[1], v[2],
-        np.array(v[3:12]), data[-1])
+    lat, lon, alt = _FIX.unpack_from(data, at)
+    return C.navsat_fix(header, C.navsat_status(status, service), lat, lon, alt,
+                        _f64s(data, at + 24, 9), data[-1])
 
 
 def _doubles(data: bytes, pos: int) -> tuple[np.ndarray, int] | None:
@@ -140,12 +170,13 @@ def _doubles(data: bytes, pos: int) -> tuple[np.ndarray, int] | None:
     end = at + 8 * n
     if end > len(data):
         return None
-    return np.array(struct.unpack_from(f'<{n}d', data, at)), end
+    return _f64s(data, at, n), end
 
 
 def _joint_state(data: bytes) -> Any | None:
     """``sensor_msgs/JointState``."""
-    head = _header(data)
+    C = _classes()
+    head = _header(data, C)
     if head is None:
         return None
     header, pos = head
@@ -172,7 +203,7 @@ def _joint_state(data: bytes) -> Any | None:
         pos = item[1]
     if pos != len(data):
         return None
-    return _types()['sensor_msgs/msg/JointState'](header, names, *arrays)
+    return C.joint_state(header, names, *arrays)
 
 
 #: Message type -> its direct decoder.

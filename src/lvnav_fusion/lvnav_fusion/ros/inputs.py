@@ -55,7 +55,7 @@ from lvnav_fusion.ros.mounting import Mount
 from lvnav_fusion.ros.mounting import input_prefix as _prefix
 from lvnav_fusion.sensors.base import Input
 from lvnav_sim.frames import enu_from_geodetic, heading_from_quaternion
-from lvnav_sim.ros.adapters import COVARIANCE_PROBLEMS, covariance_problem
+from lvnav_sim.ros.adapters import COVARIANCE_PROBLEMS, flat_covariance_problem
 
 __all__ = ['MAP_FRAME', 'READERS', 'input_topics', 'stamp_ns', 'to_measurement',
            'topic_inputs']
@@ -133,8 +133,17 @@ def _finite(name: str, *values: float) -> None:
             raise InputRejectedError('invalid', f'{name}: non-finite value {v!r}')
 
 
-def _check_cov(what: str, cov: np.ndarray) -> None:
-    problem = covariance_problem(cov)
+def _flat(values: Any, n: int) -> list[float]:
+    """A message's ``n`` x ``n`` covariance field as ``n * n`` plain floats, row by row
+    (one numpy call for the float64 array rosbags gives; anything else through numpy's
+    reshape, which raises for another size)."""
+    if type(values) is np.ndarray and values.shape == (n * n,):
+        return values.tolist()
+    return np.asarray(values, dtype=float).reshape(n, n).ravel().tolist()
+
+
+def _check_cov(what: str, values: list[float], n: int) -> None:
+    problem = flat_covariance_problem(values, n)
     if problem:
         raise InputRejectedError('bad_covariance',
                                  f'{what}: covariance {COVARIANCE_PROBLEMS[problem]}')
@@ -145,10 +154,19 @@ def _use_message(spec: Input, cfg: Mapping[str, Any], variance: float) -> bool:
             and variance > 0.0)
 
 
-def _positive_definite(what: str, cov: np.ndarray) -> None:
+def _positive_definite(what: str, cov: Any) -> None:
     if np.linalg.eigvalsh(cov).min() <= 0.0:
         raise InputRejectedError('bad_covariance',
                                  f'{what}: position covariance is not positive definite')
+
+
+def _variance_in_base(mount: Mount, c: list[float], i: int) -> float:
+    """Variance ``i`` (axis x, y, z) in ``base_link`` axes of a sensor-frame covariance
+    (9 floats): ``(R C R^T)[i, i]``."""
+    if mount.identity:
+        return c[4 * i]
+    R = mount.matrix()
+    return float((R @ np.reshape(c, (3, 3)) @ R.T)[i, i])
 
 
 # --- readers, one per message part ------------------------------------------------------------
@@ -160,10 +178,10 @@ def _vector3_z(spec: Input, msg: Any, cfg: Mapping[str, Any], datum: Datum | Non
 
 def _imu_angular_velocity(spec: Input, msg: Any, cfg: Mapping[str, Any],
                           datum: Datum | None) -> Reading:
-    cov3 = np.asarray(msg.angular_velocity_covariance, dtype=float).reshape(3, 3)
-    if cov3[0, 0] == -1.0:
+    c = _flat(msg.angular_velocity_covariance, 3)
+    if c[0] == -1.0:
         raise InputRejectedError('invalid', 'imu: angular_velocity marked absent (-1)')
-    _check_cov('imu angular velocity', cov3)
+    _check_cov('imu angular velocity', c, 3)
     w = msg.angular_velocity
     mount = Mount.from_config(cfg, _prefix(spec))
     base = mount.rate_in_base(w.x, w.y, w.z)                   # in base_link
@@ -173,10 +191,8 @@ def _imu_angular_velocity(spec: Input, msg: Any, cfg: Mapping[str, Any],
     _finite(spec.name, rate)
     if spec.covariance_key is None or cfg[spec.covariance_key] != 'message':
         return rate, None
-    if not mount.identity:                  # the covariance in base_link axes
-        R = mount.matrix()
-        cov3 = R @ cov3 @ R.T
-    return rate, [[cov3[i, i]]] if _use_message(spec, cfg, cov3[i, i]) else None
+    var = _variance_in_base(mount, c, i)
+    return rate, [[var]] if _use_message(spec, cfg, var) else None
 
 
 def _joint_position(spec: Input, msg: Any, cfg: Mapping[str, Any],
@@ -197,10 +213,9 @@ def _odometry_twist(spec: Input, msg: Any, cfg: Mapping[str, Any],
                     datum: Datum | None) -> Reading:
     v = float(msg.twist.twist.linear.x)
     _finite(spec.name, v)
-    cov6 = np.asarray(msg.twist.covariance, dtype=float).reshape(6, 6)
-    _check_cov('odometry twist', cov6)
-    var = cov6[0, 0]
-    return v, [[var]] if _use_message(spec, cfg, var) else None
+    c = _flat(msg.twist.covariance, 6)
+    _check_cov('odometry twist', c, 6)
+    return v, [[c[0]]] if _use_message(spec, cfg, c[0]) else None
 
 
 def _odometry_twist_yaw_rate(spec: Input, msg: Any, cfg: Mapping[str, Any],
@@ -209,30 +224,28 @@ def _odometry_twist_yaw_rate(spec: Input, msg: Any, cfg: Mapping[str, Any],
     its child frame's z, base_link's), variance the twist covariance's ``[5][5]``."""
     rate = float(msg.twist.twist.angular.z)
     _finite(spec.name, rate)
-    cov6 = np.asarray(msg.twist.covariance, dtype=float).reshape(6, 6)
-    _check_cov('odometry twist', cov6)
-    return rate, [[cov6[5, 5]]] if _use_message(spec, cfg, cov6[5, 5]) else None
+    c = _flat(msg.twist.covariance, 6)
+    _check_cov('odometry twist', c, 6)
+    return rate, [[c[35]]] if _use_message(spec, cfg, c[35]) else None
 
 
 def _imu_orientation(spec: Input, msg: Any, cfg: Mapping[str, Any],
                      datum: Datum | None) -> Reading:
     name = spec.name
-    cov3 = np.asarray(msg.orientation_covariance, dtype=float).reshape(3, 3)
-    if cov3[0, 0] == -1.0:
+    c = _flat(msg.orientation_covariance, 3)
+    if c[0] == -1.0:
         raise InputRejectedError('invalid', f'{name}: orientation marked absent (-1)')
     q = msg.orientation
     _finite(name, q.x, q.y, q.z, q.w)
     norm = math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2)
     if not 0.5 < norm < 1.5:
         raise InputRejectedError('invalid', f'{name}: quaternion norm {norm:.3g} is not 1')
-    _check_cov(name, cov3)
+    _check_cov(name, c, 3)
     mount = Mount.from_config(cfg, _prefix(spec))
     qb = mount.base_orientation((q.x / norm, q.y / norm, q.z / norm, q.w / norm))
-    heading = float(heading_from_quaternion(*qb))
-    if not mount.identity:                  # the covariance in base_link axes
-        R = mount.matrix()
-        cov3 = R @ cov3 @ R.T
-    return heading, [[cov3[2, 2]]] if _use_message(spec, cfg, cov3[2, 2]) else None
+    heading = heading_from_quaternion(*qb)
+    var = _variance_in_base(mount, c, 2)
+    return heading, [[var]] if _use_message(spec, cfg, var) else None
 
 
 def _odometry_orientation(spec: Input, msg: Any, cfg: Mapping[str, Any],
@@ -244,10 +257,10 @@ def _odometry_orientation(spec: Input, msg: Any, cfg: Mapping[str, Any],
     norm = math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2)
     if not 0.5 < norm < 1.5:
         raise InputRejectedError('invalid', f'{spec.name}: quaternion norm {norm:.3g} is not 1')
-    cov6 = np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6)
-    _check_cov('odometry pose', cov6)
-    heading = float(heading_from_quaternion(q.x / norm, q.y / norm, q.z / norm, q.w / norm))
-    return heading, [[cov6[5, 5]]] if _use_message(spec, cfg, cov6[5, 5]) else None
+    c = _flat(msg.pose.covariance, 6)
+    _check_cov('odometry pose', c, 6)
+    heading = heading_from_quaternion(q.x / norm, q.y / norm, q.z / norm, q.w / norm)
+    return heading, [[c[35]]] if _use_message(spec, cfg, c[35]) else None
 
 
 def _navsat_fix(spec: Input, msg: Any, cfg: Mapping[str, Any], datum: Datum | None) -> Reading:
@@ -261,10 +274,10 @@ def _navsat_fix(spec: Input, msg: Any, cfg: Mapping[str, Any], datum: Datum | No
         raise InputRejectedError('invalid', f'{name}: impossible latitude/longitude {lat}, {lon}')
     cov = None
     if int(msg.position_covariance_type) != 0:
-        cov3 = np.asarray(msg.position_covariance, dtype=float).reshape(3, 3)
-        _check_cov(name, cov3)
+        c = _flat(msg.position_covariance, 3)
+        _check_cov(name, c, 3)
         if cfg[spec.covariance_key] == 'message':
-            cov = cov3[:2, :2]
+            cov = np.array(((c[0], c[1]), (c[3], c[4])))
             if np.linalg.eigvalsh(cov).min() <= 0.0:
                 raise InputRejectedError('bad_covariance',
                                          f'{name}: horizontal covariance is not positive definite')
@@ -272,8 +285,8 @@ def _navsat_fix(spec: Input, msg: Any, cfg: Mapping[str, Any], datum: Datum | No
         datum = (cfg['datum.latitude_deg'], cfg['datum.longitude_deg'], cfg['datum.altitude_m'])
     if not math.isfinite(alt):
         alt = datum[2]
-    enu = enu_from_geodetic(lat, lon, alt, datum[0], datum[1], datum[2])
-    return [float(enu[0]), float(enu[1])], cov
+    east, north, _ = enu_from_geodetic(lat, lon, alt, datum[0], datum[1], datum[2]).tolist()
+    return [east, north], cov
 
 
 def _pose_position(spec: Input, msg: Any, cfg: Mapping[str, Any],
@@ -283,9 +296,9 @@ def _pose_position(spec: Input, msg: Any, cfg: Mapping[str, Any],
                                  f'expected {MAP_FRAME!r}')
     p = msg.pose.pose.position
     _finite(spec.name, p.x, p.y)
-    cov6 = np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6)
-    _check_cov('map pose', cov6)
-    cov = cov6[:2, :2]
+    c = _flat(msg.pose.covariance, 6)
+    _check_cov('map pose', c, 6)
+    cov = np.array(((c[0], c[1]), (c[6], c[7])))
     _positive_definite('map pose', cov)
     return [p.x, p.y], cov
 

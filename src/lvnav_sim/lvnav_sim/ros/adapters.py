@@ -42,6 +42,7 @@ __all__ = [
     'covariance_problem',
     'encode_chunk',
     'encode_clock',
+    'flat_covariance_problem',
     'merge_time_order',
 ]
 
@@ -383,15 +384,24 @@ def covariance_problem(cov) -> str | None:
     """Why a message's covariance (a square matrix) is unusable, or ``None``: one of the
     keys of :data:`COVARIANCE_PROBLEMS` (tested in that order; symmetry to 1e-9 relative,
     1e-12 absolute, so a filter's rounding passes)."""
-    rows = np.asarray(cov, dtype=float).tolist()     # plain floats: ~3 us; numpy's
-    if not all(math.isfinite(v) for row in rows for v in row):   # allclose took ~150 us
+    a = np.asarray(cov, dtype=float)
+    n = len(a)
+    if a.shape != (n, n):
+        raise ValueError(f'covariance_problem: a square matrix, not shape {a.shape}')
+    return flat_covariance_problem(a.ravel().tolist(), n)
+
+
+def flat_covariance_problem(values: list[float], n: int) -> str | None:
+    """:func:`covariance_problem` of an ``n`` x ``n`` matrix given row by row as ``n * n``
+    plain floats (a message's covariance field as it comes: ``ekf_node`` checks one per
+    message; plain floats take ~3 us, numpy's allclose took ~150 us)."""
+    if not all(map(math.isfinite, values)):
         return 'covariance_not_finite'
-    n = len(rows)
-    for i in range(n):               # np.allclose(cov, cov.T): |a - b| <= atol + rtol |b|
-        for j in range(n):
-            a, b = rows[i][j], rows[j][i]
-            if not abs(a - b) <= 1e-12 + 1e-9 * abs(b):
+    for i in range(n - 1):           # np.allclose(cov, cov.T): |a - b| <= atol + rtol |b|,
+        for j in range(i + 1, n):    # at (i, j) and at (j, i): to rtol the smaller |.|
+            a, b = values[i * n + j], values[j * n + i]
+            if not abs(a - b) <= 1e-12 + 1e-9 * min(abs(a), abs(b)):
                 return 'covariance_asymmetric'
-    if any(rows[i][i] < 0.0 for i in range(n)):
+    if n and min(values[::n + 1]) < 0.0:     # the diagonal
         return 'covariance_negative_variance'
     return None
