@@ -36,6 +36,18 @@ def test_direct_odometry_encoding_equals_rosbags_serialization():
     assert odometry_cdr(est) == serialize(odometry_message(est))
 
 
+@pytest.mark.parametrize('where', ['x', 'P'])
+@pytest.mark.parametrize('bad', [np.nan, np.inf])
+def test_direct_odometry_encoding_refuses_a_value_it_carries_that_is_not_finite(where, bad):
+    est = _estimate()
+    i = est.names.index('py')
+    if where == 'x':
+        est.x[i] = bad
+    else:
+        est.P[i, est.names.index('theta')] = bad
+    assert odometry_cdr(est) is None
+
+
 def test_odometry_yaw_follows_rep_103_and_twist_is_the_bias_corrected_rate():
     est = _estimate()
     msg = deserialize(odometry_cdr(est), 'nav_msgs/msg/Odometry')

@@ -60,6 +60,7 @@ from lvnav_fusion.ros.adapters import (
     ODOMETRY_TOPIC,
     SENSOR_ERRORS_TOPIC,
     diagnostics_message,
+    finite_estimate,
     odometry_cdr,
     sensor_errors_message,
     serialize,
@@ -263,7 +264,11 @@ def fuse_run(bag_in: str | Path, bag_out: str | Path, cfg: Any,
                     fixes.append((meas.stamp, meas.value))
                 core.push(meas, now=now)
                 est = core.estimate()
-                if est is not None and writer.write(core, est):
+                if est is not None and not finite_estimate(est):     # as ekf_node does
+                    print(f'lvnav fuse: filter state is not finite at {est.stamp:.3f} s: '
+                          'resetting', file=sys.stderr)
+                    core.reset()
+                elif est is not None and writer.write(core, est):
                     estimates.append(est)
             core.flush()
     report = fuse_report(core, estimates, fixes, withheld, adapter_rejects, gps_until_s)
@@ -352,7 +357,9 @@ class _EstimateWriter:
             t_ns = round(est.stamp * 1e9)
             absolute = has_absolute_position(est)   # not before fixes align map
             frame, odom_est = frames.odometry_estimate(est, map_base, odom_base)
-            out.write(ODOMETRY_TOPIC, t_ns, odometry_cdr(odom_est, t_ns, frame))
+            odometry = odometry_cdr(odom_est, t_ns, frame)     # None: not finite
+            if odometry is not None:
+                out.write(ODOMETRY_TOPIC, t_ns, odometry)
             out.write(TF_TOPIC, t_ns, frames.tf_cdr(map_base, odom_base, t_ns,
                                                     absolute=absolute))
             if absolute:

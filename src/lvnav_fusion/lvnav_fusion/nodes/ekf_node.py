@@ -96,6 +96,7 @@ from lvnav_fusion.ros.adapters import (
     ODOMETRY_TOPIC,
     SENSOR_ERRORS_TOPIC,
     deserialize,
+    finite_estimate,
     odometry_cdr,
     sensor_errors_cdr,
     to_measurement,
@@ -328,25 +329,35 @@ class EkfNode(Node):
             self.frames.odom.restart_clock()
 
     def _publish_estimate(self, arrival: float, update: bool) -> None:
-        """Publish the estimate; latency is counted from the last input's arrival."""
+        """Publish the estimate; latency is counted from the last input's arrival. A
+        state with a NaN or inf anywhere resets the filter and publishes nothing more:
+        the odometry in ``map`` goes out first when the values it carries are finite,
+        the whole state is checked before anything else (TF, the odom pose)."""
         est = self.core.estimate(copy=False)     # read here only, then dropped
         if est is None:
-            return
-        if not math.isfinite(float(est.x.sum()) + float(est.P.sum())):   # any NaN or inf
-            self.get_logger().error('filter state is not finite: resetting')
-            self.core.reset()
             return
         t_ns = round(est.stamp * 1e9)
         frames = self.frames
         base_frame = frames.settings.base_link_frame
         if frames.filter_frame(est):        # the filter's own pose: out first, then TF
-            self.odom_pub.publish(odometry_cdr(est, t_ns, frames.settings.map_frame,
-                                               base_frame))
+            odometry = odometry_cdr(est, t_ns, frames.settings.map_frame, base_frame)
+            if odometry is not None:
+                self.odom_pub.publish(odometry)
+            if odometry is None or not finite_estimate(est):
+                self._reset_not_finite()
+                return
             map_base, odom_base = frames.advance(est)
         else:                               # the odom pose
+            if not finite_estimate(est):
+                self._reset_not_finite()
+                return
             map_base, odom_base = frames.advance(est)
             frame, odom_est = frames.odometry_estimate(est, map_base, odom_base)
-            self.odom_pub.publish(odometry_cdr(odom_est, t_ns, frame, base_frame))
+            odometry = odometry_cdr(odom_est, t_ns, frame, base_frame)
+            if odometry is None:             # (finite, but the odom pose overflowed)
+                self._reset_not_finite()
+                return
+            self.odom_pub.publish(odometry)
         absolute = has_absolute_position(est)
         if self.tf_pub is not None:
             self.tf_pub.publish(frames.tf_cdr(map_base, odom_base, t_ns, absolute))
@@ -356,6 +367,10 @@ class EkfNode(Node):
             self.errors_pub.publish(sensor_errors_cdr(est, t_ns))
             if self.fix_pub is not None and absolute:
                 self.fix_pub.publish(frames.fix_cdr(est, datum_of(self.cfg, self.datum), t_ns))
+
+    def _reset_not_finite(self) -> None:
+        self.get_logger().error('filter state is not finite: resetting')
+        self.core.reset()
 
     def _maybe_set_datum(self, msg: Any) -> None:
         lat, lon = float(msg.latitude), float(msg.longitude)

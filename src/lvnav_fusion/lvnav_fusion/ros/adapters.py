@@ -48,6 +48,7 @@ __all__ = [
     'SENSOR_ERRORS_TOPIC',
     'diagnostics_cdr',
     'diagnostics_message',
+    'finite_estimate',
     'input_topics',
     'odometry_cdr',
     'odometry_message',
@@ -164,28 +165,41 @@ def _odometry_indices(names: tuple[str, ...]) -> tuple[int, ...]:
     return tuple(names.index(n) for n in ('px', 'py', 'V', 'theta', 'gyro_bias'))
 
 
+def finite_estimate(est: Estimate) -> bool:
+    """No NaN or inf in the estimate's state or covariance (what ``ekf_node`` and ``lvnav
+    fuse`` check before publishing or writing more than the odometry: a filter that is
+    not finite is reset)."""
+    return math.isfinite(float(est.x.sum()) + float(est.P.sum()))
+
+
 def odometry_cdr(est: Estimate, t_ns: int | None = None, frame_id: str = MAP_FRAME,
-                 child_frame_id: str = 'base_link') -> bytes:
+                 child_frame_id: str = 'base_link') -> bytes | None:
     """CDR bytes of :func:`odometry_message` (what the node publishes), encoded directly
     from plain floats, the values of :func:`_odometry_values` (~5 us instead of ~100
-    through message objects)."""
+    through message objects); None when a value it carries is not finite (NaN, inf: the
+    node then resets the filter instead of publishing it)."""
     t_ns = round(est.stamp * 1e9) if t_ns is None else t_ns
     ix, iy, iv, ith, ib = _odometry_indices(est.names)
     x, P = est.x, est.P
+    px, py, v, theta = x.item(ix), x.item(iy), x.item(iv), x.item(ith)
     pxx, pxy, pyx, pyy = P.item(ix, ix), P.item(ix, iy), P.item(iy, ix), P.item(iy, iy)
     pxt, pyt, ptt = -P.item(ix, ith), -P.item(iy, ith), P.item(ith, ith)   # d yaw = -d theta
-    qx, qy, qz, qw = quaternion_from_heading(x.item(ith))
+    pvv, pbb = P.item(iv, iv), P.item(ib, ib)
     rate = est.omega - x.item(ib)
+    if not math.isfinite(px + py + v + theta + rate + pxx + pxy + pyx + pyy + pxt + pyt
+                         + ptt + pvv + pbb):     # (inf - inf is NaN: caught too)
+        return None
+    qx, qy, qz, qw = quaternion_from_heading(theta)
     z, big = 0.0, _BIG
     head = bytearray(_odom_head(frame_id, child_frame_id))
     _STAMP.pack_into(head, 4, *divmod(int(t_ns), 1_000_000_000))
     return bytes(head) + _ODOM_VALUES.pack(
-        x.item(ix), x.item(iy), z, qx, qy, qz, qw,
+        px, py, z, qx, qy, qz, qw,
         pxx, pxy, z, z, z, pxt,  pyx, pyy, z, z, z, pyt,  z, z, big, z, z, z,
         z, z, z, big, z, z,  z, z, z, z, big, z,  pxt, pyt, z, z, z, ptt,
-        x.item(iv), z, z, z, z, -rate,
-        P.item(iv, iv), z, z, z, z, z,  z, big, z, z, z, z,  z, z, big, z, z, z,
-        z, z, z, big, z, z,  z, z, z, z, big, z,  z, z, z, z, z, P.item(ib, ib))
+        v, z, z, z, z, -rate,
+        pvv, z, z, z, z, z,  z, big, z, z, z, z,  z, z, big, z, z, z,
+        z, z, z, big, z, z,  z, z, z, z, big, z,  z, z, z, z, z, pbb)
 
 
 _ERROR_KEYS = {
