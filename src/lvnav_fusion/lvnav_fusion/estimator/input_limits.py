@@ -30,8 +30,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from lvnav_fusion import sensors
 from lvnav_fusion.estimator.records import Measurement
 
@@ -127,13 +125,16 @@ def check_record(meas: Measurement) -> str:
     cov = meas.cov
     if cov is not None:
         m = spec.dim
-        if cov.shape != (m, m) or not np.all(np.isfinite(cov)):
+        if cov.shape != (m, m):
+            return 'invalid'
+        flat = cov.ravel().tolist()         # plain floats: the same arithmetic, no numpy
+        if not all(map(math.isfinite, flat)):
             return 'invalid'
         if m == 1:
-            if not cov[0, 0] > 0.0:
+            if not flat[0] > 0.0:
                 return 'invalid'
         else:
-            a, b, c, d = cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]
+            a, b, c, d = flat[0], flat[1], flat[m], flat[m + 1]
             if abs(b - c) > 1e-9 * max(abs(a), abs(d), 1e-300):
                 return 'invalid'
             if not (a > 0.0 and a * d - b * c > 0.0):

@@ -29,10 +29,10 @@ _XYZ = struct.Struct('<3d')
 _F64 = np.dtype('<f8')
 # Imu after the header (8-aligned): orientation (4 doubles), its covariance (9), angular
 # velocity (3), covariance (9), linear acceleration (3), covariance (9). The scalars are
-# read with struct (the covariances skipped: 72 pad bytes each), the covariances as arrays.
+# read with struct (the covariances skipped: 72 pad bytes each), the covariances as arrays
+# (at bytes 32, 128 and 224).
 _IMU_SIZE = 37 * 8
 _IMU_SCALARS = struct.Struct('<4d72x3d72x3d')
-_IMU_COVARIANCES = (4 * 8, 16 * 8, 28 * 8)  # byte offsets of the three covariances
 _FIX = struct.Struct('<3d')                 # latitude, longitude, altitude (then 9 doubles)
 _FIX_SIZE = 12 * 8
 
@@ -137,9 +137,9 @@ def _imu(data: bytes) -> Any | None:
         return None
     header, at = read
     v = _IMU_SCALARS.unpack_from(data, at)
-    o, w, a = (_f64s(data, at + offset, 9) for offset in _IMU_COVARIANCES)
     vector = C.vector3
-    return C.imu(header, C.quaternion(*v[0:4]), o, vector(*v[4:7]), w, vector(*v[7:10]), a)
+    return C.imu(header, C.quaternion(*v[0:4]), _f64s(data, at + 32, 9), vector(*v[4:7]),
+                 _f64s(data, at + 128, 9), vector(*v[7:10]), _f64s(data, at + 224, 9))
 
 
 def _navsat_fix(data: bytes) -> Any | None:

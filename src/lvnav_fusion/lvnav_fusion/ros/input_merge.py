@@ -111,13 +111,16 @@ class InputMerge:
     def horizon(self) -> float:
         """No input heard from recently can still deliver a stamp at or before this (s);
         ``inf`` when none holds anything back."""
-        if not self.latest_by_kind:
+        latest = self.latest_by_kind
+        if not latest:
             return math.inf
-        newest = max(self.latest_by_kind.values())
-        horizons = [last + NEXT_STAMP_FRACTION * self.period_by_kind[kind]
-                    for kind, last in self.latest_by_kind.items()
-                    if kind in self.period_by_kind and last >= newest - self.max_wait_s]
-        return min(horizons, default=math.inf)
+        oldest_holding = max(latest.values()) - self.max_wait_s
+        periods = self.period_by_kind
+        horizon = math.inf
+        for kind, last in latest.items():     # (a loop: no comprehension's frame per input)
+            if kind in periods and last >= oldest_holding:
+                horizon = min(horizon, last + NEXT_STAMP_FRACTION * periods[kind])
+        return horizon
 
     def release(self, horizon: float) -> Iterator[Any]:
         """Remove and yield the waiting items stamped at or before ``horizon`` (within
