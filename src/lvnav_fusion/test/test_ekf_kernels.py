@@ -26,10 +26,11 @@ def gated_update(x, P, H, R, z, h, angular, threshold, consider):
     """The kernel with its output arrays made here: ``(code, nis, y, S, K, x, P)``, the
     inputs for ``x``/``P`` unless fused."""
     n, m = len(x), len(z)
-    out = np.full(m, np.nan), np.full((m, m), np.nan), np.zeros((n, m)), np.empty(n), \
-        np.empty((n, n))
+    ysk, xp = np.full((1 + m + n, m), np.nan), np.empty((n + 1, n))
+    ysk[m + 1:] = 0.0
     code, value = ekf_kernels.gated_update(x, P, H, R, z, h, angular, threshold, consider,
-                                           *out)
+                                           ysk, xp)
+    out = ysk[0], ysk[1:m + 1], ysk[m + 1:], xp[0], xp[1:]
     return (code, value, *out[:3], *(out[3:] if code == FUSED else (x, P)))
 
 

@@ -200,7 +200,7 @@ class NavigationEKF:
             return
         V, th_mid = self.model.transition_point(self._pending_x, self._pending_turn / dt, dt)
         P = _empty(self._P.shape)
-        covariance_step(self._P, V, th_mid, self._basis.flat(dt), self._nonzeros,
+        covariance_step(self._P, V, th_mid, self._basis.rotated(dt)[0].base, self._nonzeros,
                         self._pending_noise / (dt * dt), P)
         self._P = self.P_prior = P
         self.x_prior = self.x.copy()
@@ -241,11 +241,12 @@ class NavigationEKF:
         if threshold is None:
             threshold = self._threshold[m] = chi2_threshold(self.gate_probability, m)
         n = self.x.shape[0]
-        y, S, K, x, P = _empty(m), _empty((m, m)), _empty((n, m)), _empty(n), _empty((n, n))
+        ysk, xp = _empty((1 + m + n, m)), _empty((n + 1, n))   # y, S, K and x, P: rows
         code, value = gated_update(self.x, self._P, H, R, z, h, angular, threshold, idx,
-                                   y, S, K, x, P)
+                                   ysk, xp)
+        y, S = ysk[0], ysk[1:m + 1]
         if code == FUSED:
-            self.x, self._P, self.y, self.S, self.K = x, P, y, S, K
+            self.x, self._P, self.y, self.S, self.K = xp[0], xp[1:], y, S, ysk[m + 1:]
         elif code == SIZE:                 # (the kernel checks the sizes before it reads)
             raise ValueError(f'{sensor}: a {m}-vector z needs H {m}x{n} and R {m}x{m}, got '
                              f'H {H.shape}, R {R.shape}')

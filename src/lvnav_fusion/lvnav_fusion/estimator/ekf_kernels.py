@@ -131,7 +131,7 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, bases: np.ndarray,
     ``FilterModel.transition_point``) and the bases of ``FilterModel._rotation_basis``:
     :meth:`FilterModel.transition_at`'s products; ``P`` (n, n). ``bases`` is the three
     bases one after the other, flat (``phi_b`` (12, n^2), ``q_b`` (18, n^2), ``b_b``
-    (6, n): ``TransitionBasis.flat``), ``nonzeros`` the ascending flat indices of its
+    (6, n): ``TransitionBasis.rotated(dt)[0].base``), ``nonzeros`` the ascending flat indices of its
     entries that can be non-zero (``TransitionBasis.nonzeros``: ~70 of ~4,400 at n = 12;
     every other entry is zero): the sums add the same terms in the same order as the
     dense products, without the exact zeros (and without reading ~35 kB of them).
@@ -228,11 +228,12 @@ def nis_and_inverse(y: np.ndarray, S: np.ndarray) -> tuple[float, np.ndarray]:
 @_compiled
 def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
                  z: np.ndarray, h: np.ndarray, angular: bool, threshold: float,
-                 consider: np.ndarray, y: np.ndarray, S: np.ndarray, K: np.ndarray,
-                 x_new: np.ndarray, P_new: np.ndarray) -> tuple[int, float]:
-    """One gated measurement update: ``(code, nis)``, the arrays written into ``y`` (m,),
-    ``S`` (m, m), ``K`` (n, m), ``x_new`` (n,), ``P_new`` (n, n) (the caller's: a
-    compiled function returning five new arrays costs more than the update itself).
+                 consider: np.ndarray, ysk: np.ndarray, xp: np.ndarray) -> tuple[int, float]:
+    """One gated measurement update: ``(code, nis)``, the arrays written into the rows of
+    ``ysk`` (1 + m + n, m): ``y`` (row 0), ``S`` (rows 1..m), ``K`` (the last n), and of
+    ``xp`` (n + 1, n): ``x_new`` (row 0), ``P_new`` (the last n) (the caller's: a compiled
+    function returning five new arrays costs more than the update itself, and two
+    arguments type-check faster than five).
 
     ``y = z - h`` (``h`` = ``h(x)``; an empty ``h`` means a linear kind, ``h = H x``),
     wrapped into [-pi, pi) when ``angular``; ``S = H P H^T + R``; the gate (Section
@@ -249,10 +250,11 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
     n, m = x.shape[0], z.shape[0]
     if not (H.shape[0] == m and H.shape[1] == n and R.shape[0] == m and R.shape[1] == m
             and (h.shape[0] == 0 or h.shape[0] == m) and P.shape[0] == n
-            and P.shape[1] == n and y.shape[0] == m and S.shape[0] == m
-            and S.shape[1] == m and K.shape[0] == n and K.shape[1] == m
-            and x_new.shape[0] == n and P_new.shape[0] == n and P_new.shape[1] == n):
+            and P.shape[1] == n and ysk.shape[0] == 1 + m + n and ysk.shape[1] == m
+            and xp.shape[0] == n + 1 and xp.shape[1] == n):
         return SIZE, math.nan
+    y, S, K = ysk[0], ysk[1:m + 1], ysk[m + 1:]
+    x_new, P_new = xp[0], xp[1:]
     _residual(x, H, z, h, angular, y)
     PHT = _times_HT(P, H)
     for r in range(m):                           # H P H^T + R
@@ -375,7 +377,6 @@ def warm() -> None:
     covariance_step(P, 1.0, 0.0, np.zeros(30 * n * n + 6 * n), np.zeros(0, np.int64), 0.0,
                     np.empty((n, n)))
     gated_update(x, P, np.eye(1, n), np.eye(1), np.zeros(1), none, False, math.inf,
-                 np.zeros(0, np.int64), np.empty(1), np.empty((1, 1)), np.empty((n, 1)),
-                 np.empty(n), np.empty((n, n)))
+                 np.zeros(0, np.int64), np.empty((2 + n, 1)), np.empty((n + 1, n)))
     from lvnav_fusion.estimator import discretize  # (it imports this module: here, not above)
     discretize.warm()                            # a new step's discretization

@@ -134,7 +134,8 @@ class TransitionBasis:
         self._pos = np.array(pos, dtype=np.intp)
         self._gather = rotation_gather(n)
         self._moves = self._sparse_moves()
-        #: the entries of :meth:`flat` that can be non-zero, ascending (``covariance_step``
+        #: the entries of the bases of :meth:`rotated`, one after the other (the array
+        #: ``rotated(dt)[0].base``), that can be non-zero, ascending (``covariance_step``
         #: sums those only; every other entry of every step's bases is zero)
         self.nonzeros = np.unique(self._moves[:, 0])
         self._ends = (12 * nn, 30 * nn, 30 * nn + 6 * n)
@@ -201,11 +202,6 @@ class TransitionBasis:
                 rotated_bases(float(dt), self._kin, self._leaves, self._moves, hit[0].base)
             cache[dt] = hit
         return hit
-
-    def flat(self, dt: float) -> np.ndarray:
-        """The bases of :meth:`rotated` one after the other as one flat array (what
-        ``ekf_kernels.covariance_step`` reads, with :attr:`nonzeros`)."""
-        return self.rotated(dt)[0].base
 
     def _oldest(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The oldest step's bases, dropped from the cache: to be written over, unless
