@@ -25,7 +25,8 @@ from test_ekf_node_inputs import (
 )
 from test_ekf_node_inputs import _run as run_inputs
 
-from lvnav_fusion.ros.mounting import TF_MOUNT_KEY, Mount, StaticMounts
+from lvnav_fusion import sensors
+from lvnav_fusion.ros.mounting import TF_MOUNT_KEY, Mount, StaticMounts, TfStaticMounts
 from lvnav_sim.testing import stamp_s, wait_until
 
 IMU_FRAME = 'imu_link'
@@ -86,6 +87,31 @@ def test_a_nearly_unit_quaternion_is_normalised_and_the_tf_mount_wins_in_the_con
            'fusion.gyro.mount_yaw_deg': 0.0}
     assert Mount.from_config(cfg, 'gyro').identity
     assert Mount.from_config({**cfg, TF_MOUNT_KEY.format(name='gyro'): mount}, 'gyro') is mount
+
+
+def test_the_configuration_an_input_reads_follows_every_transform_stored():
+    """``TfStaticMounts.config_for`` keeps its answer per input and frame (read for every
+    message) only while the tree and the configuration are the same objects."""
+    spec = sensors.INPUTS['compass']
+    cfg = {f'fusion.compass.mount_{a}_deg': 0.0 for a in ('roll', 'pitch', 'yaw')}
+    mounts = TfStaticMounts()
+    assert mounts.config_for(spec, IMU_FRAME, cfg) == (cfg, None)
+    mounts.add([('base_link', 'imu_plate', (0.0, 0.0, 0.0), Q_YAW),
+                ('imu_plate', IMU_FRAME, (0.0, 0.0, 0.0), Q_ROLL)])
+    read, note = mounts.config_for(spec, IMU_FRAME, cfg)
+    assert 'compass: mount of' in note
+    assert _close(Mount.from_config(read, 'compass').q, HUSKY_MOUNT.q)
+    again, note = mounts.config_for(spec, IMU_FRAME, cfg)
+    assert note is None and _close(Mount.from_config(again, 'compass').q, HUSKY_MOUNT.q)
+    mounts.add([('imu_plate', IMU_FRAME, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))])
+    assert _close(Mount.from_config(mounts.config_for(spec, IMU_FRAME, cfg)[0],
+                                    'compass').q, Q_YAW)
+    mounts.tree.add('base_link', 'imu_plate', (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    assert Mount.from_config(mounts.config_for(spec, IMU_FRAME, cfg)[0], 'compass').identity
+    other = dict(cfg)
+    assert mounts.config_for(spec, 'gps_link', cfg)[0] is cfg      # not below base_link
+    assert mounts.config_for(spec, 'gps_link', other)[0] is other
+    assert mounts.config_for(spec, IMU_FRAME, other)[0].maps[1] is other
 
 
 # --- ekf_node over real topics --------------------------------------------------------------

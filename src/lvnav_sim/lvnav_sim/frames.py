@@ -154,8 +154,10 @@ def enu_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike, h_m: ArrayLike,
     Exact: ``R (ecef(p) - ecef(datum))`` with ``R`` the ECEF->ENU rotation at the datum.
     """
     ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
-    if type(lat_deg) is type(lon_deg) is type(h_m) is float:    # one fix (ekf_node)
-        return (np.array(_ecef_of_floats(lat_deg, lon_deg, h_m)) - ecef0) @ rot.T
+    if type(lat_deg) is type(lon_deg) is type(h_m) is float:    # one fix (ekf_node): the
+        x, y, z = _ecef_of_floats(lat_deg, lon_deg, h_m)        # difference in floats (IEEE,
+        x0, y0, z0 = ecef0.tolist()                             # numpy's bit for bit)
+        return np.array((x - x0, y - y0, z - z0)) @ rot.T
     return (ecef_from_geodetic(lat_deg, lon_deg, h_m) - ecef0) @ rot.T
 
 

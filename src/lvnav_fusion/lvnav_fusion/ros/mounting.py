@@ -188,6 +188,7 @@ class StaticMounts:
 
     def __init__(self) -> None:
         self.parent_of: dict[str, tuple[str, Quaternion]] = {}
+        self.version = 0                    # transforms stored so far (what caches check)
 
     def add(self, parent: str, child: str, translation: tuple[float, ...],
             q: Quaternion) -> str | None:
@@ -198,6 +199,7 @@ class StaticMounts:
         norm = math.sqrt(sum(v * v for v in q))
         self.parent_of[child.strip('/')] = (parent.strip('/'),
                                             tuple(v / norm for v in q))  # type: ignore[misc]
+        self.version += 1
         return None
 
     def mount_of(self, base_frame: str, frame: str) -> Mount | None:
@@ -245,6 +247,9 @@ class TfStaticMounts:
         self.base_frame = base_frame
         self.used: dict[str, str] = {}          # input prefix -> frame its mount came from
         self._said: set[tuple[str, str]] = set()
+        # (input, frame) -> (cfg, tree version, the configuration read with): the mount of
+        # a frame changes only with the tree, so it is composed once per transform stored
+        self._configs: dict[tuple[str, str], tuple[Any, int, Mapping[str, Any]]] = {}
 
     def add(self, transforms: list[Transform]) -> tuple[list[str], list[tuple[str, str]]]:
         """Store transforms; ``(stored 'parent -> child', refused (reason, text))``."""
@@ -263,17 +268,28 @@ class TfStaticMounts:
         """The configuration input ``spec`` (a ``sensors.base.Input``) reads a message of
         ``frame`` with: ``cfg`` with the static tree's mount over the ``mount_*_deg``
         parameters when ``frame`` is below the base frame, else ``cfg``; and, the first
-        time an input and frame take a mount from the tree, a line saying which."""
-        if spec is None or spec.reader not in MOUNTED_READERS or not self.tree.parent_of:
+        time an input and frame take a mount from the tree, a line saying which (the
+        answer is kept until the tree or ``cfg`` changes: read for every message)."""
+        if not self.tree.parent_of or spec is None or spec.reader not in MOUNTED_READERS:
             return cfg, None
+        key = (spec.name, frame)
+        hit = self._configs.get(key)
+        if hit is not None and hit[0] is cfg and hit[1] == self.tree.version:
+            return hit[2], None
         mount = self.tree.mount_of(self.base_frame, frame)
-        if mount is None:
-            return cfg, None
         name = input_prefix(spec)
         note = None
-        if (name, frame) not in self._said:
-            self._said.add((name, frame))
-            self.used[name] = frame
-            note = (f'{name}: mount of {frame!r} from /tf_static (q = {mount.q}); it wins '
-                    f'over fusion.{name}.mount_*_deg (q = {Mount.from_config(cfg, name).q})')
-        return ChainMap({TF_MOUNT_KEY.format(name=name): mount}, cfg), note
+        if mount is None:
+            out: Mapping[str, Any] = cfg
+        else:
+            out = ChainMap({TF_MOUNT_KEY.format(name=name): mount}, cfg)
+            if (name, frame) not in self._said:
+                self._said.add((name, frame))
+                self.used[name] = frame
+                note = (f'{name}: mount of {frame!r} from /tf_static (q = {mount.q}); it '
+                        f'wins over fusion.{name}.mount_*_deg '
+                        f'(q = {Mount.from_config(cfg, name).q})')
+        if len(self._configs) >= 64:        # frames named by messages: keep it bounded
+            self._configs.clear()
+        self._configs[key] = (cfg, self.tree.version, out)
+        return out, note
