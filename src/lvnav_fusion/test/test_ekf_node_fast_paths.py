@@ -110,6 +110,21 @@ def test_enu_conversions_at_a_cached_datum_are_the_uncached_formula_bit_for_bit(
         assert [np.asarray(v).tobytes() for v in back] == [np.asarray(v).tobytes() for v in ref]
 
 
+@pytest.mark.parametrize('datum', [(37.4275, -122.1697, 30.0), (-33.9, 151.2, 0.0),
+                                   (89.9, 10.0, -20.0), (0.0, 180.0, 0.0)])
+def test_geodetic_of_one_point_in_floats_is_the_numpy_conversion_bit_for_bit(datum):
+    rng = np.random.default_rng(5)
+    points = [(float(e), float(n), float(u)) for e, n, u in
+              rng.normal(0.0, [5000.0, 5000.0, 100.0], size=(300, 3))]
+    points += [(0.0, 0.0, 0.0), (-0.0, 1e-9, -1e-9), (1e5, -1e5, 8848.0)]
+    for e, n, u in points:
+        got = frames.geodetic_from_enu(e, n, u, *datum)           # Python floats
+        assert all(type(v) is float for v in got)
+        want = frames.geodetic_from_enu(np.float64(e), n, u, *datum)   # the numpy path
+        assert [float(v) for v in got] == [float(v) for v in want], (e, n, u)
+        assert np.array(got).tobytes() == np.array([float(v) for v in want]).tobytes()
+
+
 def test_tf_bytes_from_the_cached_layout_are_rosbags_cdr_for_any_frame_names():
     poses = [Pose2(1.5, -2.25, 3.0), Pose2(-1e6, 1e-9, -math.pi)]
     for names in (('map', 'odom', 'base_link'), ('m', 'od', 'a_much_longer_base_frame'),

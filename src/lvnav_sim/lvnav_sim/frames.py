@@ -176,11 +176,36 @@ def geodetic_from_enu(east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike,
                       lat0_deg: float, lon0_deg: float,
                       h0_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local ENU at the datum -> geodetic (lat deg, lon deg, h m); inverse of the above."""
+    ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
+    if type(east_m) is type(north_m) is type(up_m) is float:     # one point (ekf_node's
+        x, y, z = (np.array((east_m, north_m, up_m)) @ rot + ecef0).tolist()   # fused fix)
+        return _geodetic_of_floats(x, y, z)
     enu = np.stack(np.broadcast_arrays(np.asarray(east_m, dtype=float),
                                        np.asarray(north_m, dtype=float),
                                        np.asarray(up_m, dtype=float)), axis=-1)
-    ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
     return geodetic_from_ecef(enu @ rot + ecef0)
+
+
+def _geodetic_of_floats(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`geodetic_from_ecef` of one point with ``math`` (the same operations in the
+    same order, as :func:`_ecef_of_floats`; ``hypot`` numpy's, which is libm's, where
+    ``math.hypot`` rounds its own way): ~10x fewer calls than ~30 numpy scalar ufuncs."""
+    lon = math.atan2(y, x)
+    p = float(np.hypot(x, y))
+    beta = math.atan2(z, (1.0 - WGS84_F) * p)
+    lat = beta
+    for _ in range(10):
+        lat_new = math.atan2(z + _EP2 * _B * math.sin(beta) ** 3,
+                             p - _E2 * WGS84_A * math.cos(beta) ** 3)
+        beta = math.atan2((1.0 - WGS84_F) * math.sin(lat_new), math.cos(lat_new))
+        done = abs(lat_new - lat) < 1e-13
+        lat = lat_new
+        if done:
+            break
+    sl = math.sin(lat)
+    n = WGS84_A / math.sqrt(1.0 - _E2 * sl * sl)
+    h = p * math.cos(lat) + (z + _E2 * n * sl) * sl - n
+    return math.degrees(lat), math.degrees(lon), h
 
 
 def _datum(lat0_deg: float, lon0_deg: float, h0_m: float) -> tuple[np.ndarray, np.ndarray]:
