@@ -6,11 +6,11 @@ processes (loopback), made by ``lvnav sweep``'s own :func:`lvnav_fusion.sweep.op
 The cluster is started, and lvnav imported in its workers, before the clock starts (both
 reported apart as the start-up: a sweep pays them once, a plain loop in this process has
 them done already). Baseline for 1 worker: the same budgets in a plain loop in this process
-(no Dask). "Budget share": the time spent inside the batched budget
-(``lvnav_fusion.analysis.budget.compute`` + ``snapshot``, timed inside the workers) over workers x
-wall time; the rest is Dask scheduling, pickling, the journal and the output. A small
-land-vehicle sweep (``sa-on``, 19-state reference system, 3000 steps a point) shows the
-rate for points that take seconds.
+(no Dask), warmed by the same first points as the workers (``_warm``). "Budget share": the
+time spent inside the batched budget (``lvnav_fusion.analysis.budget.compute`` +
+``snapshot``, timed inside the workers) over workers x wall time; the rest is Dask
+scheduling, pickling, the journal and the output. A small land-vehicle sweep (``sa-on``,
+19-state reference system, 3000 steps a point) shows the rate for points that take seconds.
 
 The machine has 2 cores shared with other work: the wall-clock rates move with the load
 (reported). So the cost of Dask is also measured in CPU seconds, which the load does not
@@ -49,11 +49,15 @@ SELECTION = 'sensor-selection.yaml'
 
 
 def _warm() -> None:
-    """Import what a point needs and load the compiled kernels (a worker's first task
-    would otherwise): one short budget."""
+    """Import what a point needs and load the compiled kernels and the presets (a first
+    point would otherwise): one short sa-on budget and one gm-example point, in the
+    workers and, before the plain loop, in this process alike (the first 150 points of a
+    cold loop ran at 207 points/s, the next at 460)."""
     from lvnav_fusion.analysis.budget import compute
 
     compute('sa-on', {'run.duration_s': 20.0, 'gps.outages': [[10.0, 20.0]]})
+    gm = parse_sweep(GM_1000)
+    budget_point(gm.preset, grid(gm)[0].overrides, gm.at)
     import lvnav_fusion.sweep.evaluate  # noqa: F401
 
 
@@ -205,6 +209,7 @@ def _sa_on_rows(name: str, label: str, reuse: dict[str, float],
 def run() -> dict[str, dict[str, Any]]:
     load = os.getloadavg()[0]
     gm, lv = parse_sweep(GM_1000), parse_sweep(SA_ON_4)
+    _warm()                                            # as the workers are
     before, cpu_before = _serial(gm, 150)
     one = _sweep_on(gm, 1)
     two = _sweep_on(gm, 2)
