@@ -2,7 +2,12 @@
 
 Each module exposes ``run() -> dict[str, dict]``: ``{"<benchmark>": {"value": x,
 "unit": "...", "baseline": y or None, "ratio": r or None, "what": "one line"}}``.
-Baselines are measured in the same process, so ratios compare like with like.
+Baselines are measured in the same process, so ratios compare like with like. Each module
+runs in a fresh Python process of its own (``run.py --module PATH --out JSON``), so its
+figures do not depend on what ran before it: in one process the garbage of the earlier
+modules (rclpy, Dask, ~millions of objects moved to the oldest generation by
+``bench_latency``'s ``gc.freeze``) made each full collection of the last module's loops
+slower, and its plain-loop baseline moved 165-278 points/s between runs (460 alone).
 A module that fails is reported (and makes the exit code non-zero); the others still run.
 """
 
@@ -10,9 +15,10 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import subprocess
 import sys
+import tempfile
 import time
-import traceback
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -33,7 +39,30 @@ def _fmt(value) -> str:
     return str(value)
 
 
+def _run_module(path: Path, out: Path) -> int:
+    """Run one module's ``run()`` in this process and write its rows to ``out``."""
+    got = _load(path).run()
+    rows = {name: {k: row.get(k) for k in ('value', 'unit', 'baseline', 'ratio', 'what')}
+            for name, row in got.items()}
+    out.write_text(json.dumps(rows) + '\n', encoding='utf-8')
+    return 0
+
+
+def _in_own_process(path: Path) -> dict[str, dict] | None:
+    """The rows of one module run in a fresh process (module docstring); None if it
+    failed (its traceback is on stderr)."""
+    with tempfile.TemporaryDirectory(prefix='lvnav-bench-') as tmp:
+        out = Path(tmp) / 'rows.json'
+        done = subprocess.run([sys.executable, str(Path(__file__).resolve()), '--module',
+                               str(path), '--out', str(out)], check=False)
+        if done.returncode != 0 or not out.exists():
+            return None
+        return json.loads(out.read_text(encoding='utf-8'))
+
+
 def main(argv: list[str]) -> int:
+    if argv[:1] == ['--module'] and len(argv) == 4 and argv[2] == '--out':
+        return _run_module(Path(argv[1]), Path(argv[3]))
     only = set(argv)
     results: dict[str, dict] = {}
     failures = []
@@ -41,14 +70,11 @@ def main(argv: list[str]) -> int:
         if only and path.stem not in only and path.stem.removeprefix('bench_') not in only:
             continue
         start = time.perf_counter()
-        try:
-            got = _load(path).run()
-        except Exception:  # report and go on with the other benchmarks
+        got = _in_own_process(path)
+        if got is None:  # reported; go on with the other benchmarks
             failures.append(path.name)
-            traceback.print_exc()
             continue
-        for name, row in got.items():
-            results[name] = {k: row.get(k) for k in ('value', 'unit', 'baseline', 'ratio', 'what')}
+        results.update(got)
         print(f'# {path.name}: {time.perf_counter() - start:.1f} s', file=sys.stderr)
     width = max((len(n) for n in results), default=10)
     print(f'{"benchmark":<{width}}  {"value":>12} {"unit":<14} {"baseline":>12} {"ratio":>8}  what')
