@@ -1,5 +1,8 @@
 """The EKF mechanics: Joseph-form update, gating, heading wrap, lazy covariance."""
 
+import copy
+import pickle
+
 import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
@@ -84,6 +87,21 @@ def test_lazy_covariance_over_gyro_samples_equals_one_step_on_a_straight_road():
     b.predict(0.0, 0.5)
     np.testing.assert_allclose(a.P, b.P, rtol=1e-9, atol=1e-14)
     np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
+
+
+def test_a_copied_filter_steps_the_covariance_as_the_original():
+    """A copy of the filter (``copy.deepcopy``: a Monte Carlo twin; a pickle: a worker
+    process) holds the kept transition bases as three separate arrays, no longer views of
+    one flat array, which the covariance step reads (``TransitionBasis.flat``)."""
+    ekf = _ekf()
+    ekf.predict(0.01, 0.1)
+    ekf.update('gps', ekf.x[:2] + 0.5)                  # the step's bases kept
+    twins = [copy.deepcopy(ekf), pickle.loads(pickle.dumps(ekf))]
+    for e in (ekf, *twins):
+        e.predict(0.02, 0.1)                            # the kept step again
+        e.update('gps', e.x[:2] - 0.5)
+    for twin in twins:
+        assert np.array_equal(twin.x, ekf.x) and np.array_equal(twin.P, ekf.P)
 
 
 def test_non_finite_gyro_rate_is_refused():

@@ -200,7 +200,7 @@ class NavigationEKF:
             return
         V, th_mid = self.model.transition_point(self._pending_x, self._pending_turn / dt, dt)
         P = _empty(self._P.shape)
-        covariance_step(self._P, V, th_mid, self._basis.rotated(dt)[0].base, self._nonzeros,
+        covariance_step(self._P, V, th_mid, self._basis.flat(dt), self._nonzeros,
                         self._pending_noise / (dt * dt), P)
         self._P = self.P_prior = P
         self.x_prior = self.x.copy()
@@ -219,7 +219,9 @@ class NavigationEKF:
         consider states: their rows of the gain are zero; the Joseph form gives the exact
         covariance for any gain, so their variance and correlations stay right).
         """
-        z = _floats(z, 1)
+        if not (type(z) is np.ndarray and z.ndim == 1 and z.dtype == _F8
+                and z.flags.c_contiguous):         # (_floats' test, without its frame)
+            z = _floats(z, 1)
         if R is None:
             R = self._R.get(sensor)
             if R is None:

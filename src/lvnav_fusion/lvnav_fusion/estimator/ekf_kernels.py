@@ -131,7 +131,7 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, bases: np.ndarray,
     ``FilterModel.transition_point``) and the bases of ``FilterModel._rotation_basis``:
     :meth:`FilterModel.transition_at`'s products; ``P`` (n, n). ``bases`` is the three
     bases one after the other, flat (``phi_b`` (12, n^2), ``q_b`` (18, n^2), ``b_b``
-    (6, n): ``TransitionBasis.rotated(dt)[0].base``), ``nonzeros`` the ascending flat indices of its
+    (6, n): ``TransitionBasis.flat``), ``nonzeros`` the ascending flat indices of its
     entries that can be non-zero (``TransitionBasis.nonzeros``: ~70 of ~4,400 at n = 12;
     every other entry is zero): the sums add the same terms in the same order as the
     dense products, without the exact zeros (and without reading ~35 kB of them).

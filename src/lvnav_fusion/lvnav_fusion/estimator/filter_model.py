@@ -257,7 +257,7 @@ class FilterModel:
         Python-float arithmetic it replaced); blocks of other process kinds here.
         """
         xs = np.ascontiguousarray(x, dtype=float)
-        if xs.shape != (self.n,):                        # (the kernel reads unchecked)
+        if xs.shape != (len(self.names),):               # (the kernel reads unchecked)
             raise ValueError(f'state must have {self.n} entries, got shape {xs.shape}')
         out = np.empty_like(xs)
         propagate_mean(xs, float(omega_meas), float(dt), float(self.tau_a), self._mean_table,

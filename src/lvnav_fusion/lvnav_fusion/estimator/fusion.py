@@ -86,6 +86,7 @@ __all__ = ['KINDS', 'Estimate', 'FusionCore', 'Measurement', 'PushResult',
 KINDS = sensors.RECORD_KINDS
 _DIM = {name: sensors.kind(name).dim for name in KINDS}
 _SPEC = sensors.KINDS             # kind name -> Kind (one dict lookup per record)
+_new = tuple.__new__
 #: States only position aiding observes: consider states while unaided (consider_states).
 _UNAIDED_CONSIDER = ('odo_sf_bias',)
 
@@ -266,7 +267,7 @@ class FusionCore(StartUp, Reordering):
             return self._candidate(meas, now, 'future')
         if (kind, stamp) in self._held:
             return self._reject(kind, 'duplicate')
-        if self._too_fast(kind, stamp):
+        if kind in self.period_s and self._too_fast(kind, stamp):   # (rate-bound kinds)
             return self._reject(kind, 'too_fast')
         if newest is None or stamp >= newest:
             if newest is None or stamp > newest:
@@ -275,7 +276,9 @@ class FusionCore(StartUp, Reordering):
         else:
             result = self._insert_late(meas)
         self._newest = stamp if newest is None or stamp >= newest else newest
-        self._trim()
+        history = self._history
+        if history and history[0].meas.stamp < self._newest - self.window_s:
+            self._trim()                          # (the test of _trim's first step)
         return result
 
     def ahead(self, stamp: float) -> bool:
@@ -336,10 +339,9 @@ class FusionCore(StartUp, Reordering):
                              and stamp > aux.omega_t else None)   # variance x interval
             aux.omega_t = stamp
             aux.rate_seen = True
-        if aux.initialized:
+        if aux.initialized and stamp > aux.t:    # (predict does nothing for dt <= 0)
             self.ekf.predict(aux.omega, stamp - aux.t, aux.omega_psd)
-            if stamp > aux.t:
-                aux.t = stamp
+            aux.t = stamp
         if kind.note is not None:
             kind.note(self, meas)
         if kind.start_cov is None:                    # not a position record
@@ -364,7 +366,7 @@ class FusionCore(StartUp, Reordering):
             self.consider_states(meas.stamp))
         rec = self.ekf.update(meas.kind, meas.value, meas.cov, stamp=meas.stamp,
                               consider=consider, **measure_kwargs)
-        return PushResult(rec.accepted, rec.reason, rec)
+        return _new(PushResult, (rec.accepted, rec.reason, rec))   # (no __new__ frame)
 
     def _recover(self, meas: Measurement, result: PushResult) -> PushResult:
         """Fixes rejected for ``fusion.gps.reset_after_s``: reset the position to this

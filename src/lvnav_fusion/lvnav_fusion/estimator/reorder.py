@@ -87,7 +87,7 @@ class Reordering:
         self._aux = self._aux.restored(entry.aux)
 
     def _apply_new(self, meas: Measurement) -> PushResult:
-        entry = Entry(meas, self.ekf.get_state(), self._aux.snapshot())   # (_snapshot)
+        entry = Entry(meas, self.ekf.get_state(), self._aux.__dict__.copy())  # (_snapshot)
         entry.result = self._process(meas)
         self._count(meas.kind, entry.result, +1)
         self._history.append(entry)

@@ -134,8 +134,7 @@ class TransitionBasis:
         self._pos = np.array(pos, dtype=np.intp)
         self._gather = rotation_gather(n)
         self._moves = self._sparse_moves()
-        #: the entries of the bases of :meth:`rotated`, one after the other (the array
-        #: ``rotated(dt)[0].base``), that can be non-zero, ascending (``covariance_step``
+        #: the entries of :meth:`flat` that can be non-zero, ascending (``covariance_step``
         #: sums those only; every other entry of every step's bases is zero)
         self.nonzeros = np.unique(self._moves[:, 0])
         self._ends = (12 * nn, 30 * nn, 30 * nn + 6 * n)
@@ -202,6 +201,20 @@ class TransitionBasis:
                 rotated_bases(float(dt), self._kin, self._leaves, self._moves, hit[0].base)
             cache[dt] = hit
         return hit
+
+    def flat(self, dt: float) -> np.ndarray:
+        """The bases of :meth:`rotated` one after the other, one flat array (what
+        ``ekf_kernels.covariance_step`` reads, with :attr:`nonzeros`): the array the three
+        are views of. A copied basis (``copy.deepcopy``, a pickle to another process)
+        holds three separate arrays instead: they are joined once, kept as views."""
+        hit = self.rotated(dt)
+        flat = hit[0].base
+        if type(flat) is not np.ndarray or flat.shape != (self._ends[2],):
+            flat = np.concatenate([a.reshape(-1) for a in hit])
+            e1, e2, _ = self._ends
+            self._cache[dt] = (flat[:e1].reshape(12, -1), flat[e1:e2].reshape(18, -1),
+                               flat[e2:].reshape(6, -1))
+        return flat
 
     def _oldest(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The oldest step's bases, dropped from the cache: to be written over, unless

@@ -206,7 +206,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
     pulses = rate * interval if aux.pulse_rate is None else aux.pulse_rate * interval
     aux.pulse_rate = rate if aux.pulse_rate is None else (
         aux.pulse_rate + PULSE_RATE_WEIGHT * (rate - aux.pulse_rate))
-    if not aux.initialized or not model.has('odo_sf_bias'):
+    if not aux.initialized or 'odo_sf_bias' not in model.index:
         return PushResult(True)
     distance = delta * p.scale_m
     rec = core.ekf.update(NAME, np.array((distance,)), meas.cov, stamp=meas.stamp,
