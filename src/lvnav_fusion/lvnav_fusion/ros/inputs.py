@@ -160,6 +160,17 @@ def _positive_definite(what: str, cov: Any) -> None:
                                  f'{what}: position covariance is not positive definite')
 
 
+def _unit_quaternion(name: str, q: Any) -> tuple[float, float, float, float]:
+    """A message's quaternion ``(x, y, z, w)`` normalised; ``invalid`` when a part is not
+    finite or its norm is not near 1."""
+    x, y, z, w = q.x, q.y, q.z, q.w
+    _finite(name, x, y, z, w)
+    norm = math.sqrt(x**2 + y**2 + z**2 + w**2)
+    if not 0.5 < norm < 1.5:
+        raise InputRejectedError('invalid', f'{name}: quaternion norm {norm:.3g} is not 1')
+    return x / norm, y / norm, z / norm, w / norm
+
+
 def _variance_in_base(mount: Mount, c: list[float], i: int) -> float:
     """Variance ``i`` (axis x, y, z) in ``base_link`` axes of a sensor-frame covariance
     (9 floats): ``(R C R^T)[i, i]``."""
@@ -235,15 +246,10 @@ def _imu_orientation(spec: Input, msg: Any, cfg: Mapping[str, Any],
     c = _flat(msg.orientation_covariance, 3)
     if c[0] == -1.0:
         raise InputRejectedError('invalid', f'{name}: orientation marked absent (-1)')
-    q = msg.orientation
-    _finite(name, q.x, q.y, q.z, q.w)
-    norm = math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2)
-    if not 0.5 < norm < 1.5:
-        raise InputRejectedError('invalid', f'{name}: quaternion norm {norm:.3g} is not 1')
+    q = _unit_quaternion(name, msg.orientation)
     _check_cov(name, c, 3)
     mount = Mount.from_config(cfg, _prefix(spec))
-    qb = mount.base_orientation((q.x / norm, q.y / norm, q.z / norm, q.w / norm))
-    heading = heading_from_quaternion(*qb)
+    heading = heading_from_quaternion(*mount.base_orientation(q))
     var = _variance_in_base(mount, c, 2)
     return heading, [[var]] if _use_message(spec, cfg, var) else None
 
@@ -252,14 +258,10 @@ def _odometry_orientation(spec: Input, msg: Any, cfg: Mapping[str, Any],
                           datum: Datum | None) -> Reading:
     """A ``nav_msgs/Odometry`` pose's heading (its child frame's, base_link's), variance
     the yaw entry of the pose covariance."""
-    q = msg.pose.pose.orientation
-    _finite(spec.name, q.x, q.y, q.z, q.w)
-    norm = math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2)
-    if not 0.5 < norm < 1.5:
-        raise InputRejectedError('invalid', f'{spec.name}: quaternion norm {norm:.3g} is not 1')
+    q = _unit_quaternion(spec.name, msg.pose.pose.orientation)
     c = _flat(msg.pose.covariance, 6)
     _check_cov('odometry pose', c, 6)
-    heading = heading_from_quaternion(q.x / norm, q.y / norm, q.z / norm, q.w / norm)
+    heading = heading_from_quaternion(*q)
     return heading, [[c[35]]] if _use_message(spec, cfg, c[35]) else None
 
 

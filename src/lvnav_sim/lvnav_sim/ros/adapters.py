@@ -27,6 +27,7 @@ import math
 import struct
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -397,11 +398,17 @@ def flat_covariance_problem(values: list[float], n: int) -> str | None:
     message; plain floats take ~3 us, numpy's allclose took ~150 us)."""
     if not all(map(math.isfinite, values)):
         return 'covariance_not_finite'
-    for i in range(n - 1):           # np.allclose(cov, cov.T): |a - b| <= atol + rtol |b|,
-        for j in range(i + 1, n):    # at (i, j) and at (j, i): to rtol the smaller |.|
-            a, b = values[i * n + j], values[j * n + i]
-            if not abs(a - b) <= 1e-12 + 1e-9 * min(abs(a), abs(b)):
-                return 'covariance_asymmetric'
+    for ij, ji in _mirrored(n):      # np.allclose(cov, cov.T): |a - b| <= atol + rtol |b|,
+        a, b = values[ij], values[ji]    # at (i, j) and at (j, i): to rtol the smaller |.|
+        if not abs(a - b) <= 1e-12 + 1e-9 * min(abs(a), abs(b)):
+            return 'covariance_asymmetric'
     if n and min(values[::n + 1]) < 0.0:     # the diagonal
         return 'covariance_negative_variance'
     return None
+
+
+@lru_cache(maxsize=8)
+def _mirrored(n: int) -> tuple[tuple[int, int], ...]:
+    """The flat indices ``(i n + j, j n + i)`` of an ``n`` x ``n`` matrix's entries above
+    the diagonal and of their mirrors below it."""
+    return tuple((i * n + j, j * n + i) for i in range(n - 1) for j in range(i + 1, n))
