@@ -113,6 +113,7 @@ __all__ = [
     'nominal_gyro_scale_factor',
 ]
 
+_F8 = np.dtype(np.float64)
 _B_WEIGHTS = np.array([0, 1, 2, 6, 7, 8])   # B's terms of transition_weights: 1, V times w[:3]
 _PX, _PY, _V, _A, _THETA, _BIAS = map(int, State)   # plain ints index faster than the enum
 
@@ -256,10 +257,11 @@ class FilterModel:
         (:func:`lvnav_fusion.estimator.ekf_kernels.propagate_mean`, bit for bit the
         Python-float arithmetic it replaced); blocks of other process kinds here.
         """
-        xs = np.ascontiguousarray(x, dtype=float)
+        xs = x if (type(x) is np.ndarray and x.dtype == _F8
+                   and x.flags.c_contiguous) else np.ascontiguousarray(x, dtype=float)
         if xs.shape != (len(self.names),):               # (the kernel reads unchecked)
             raise ValueError(f'state must have {self.n} entries, got shape {xs.shape}')
-        out = np.empty_like(xs)
+        out = np.empty(xs.shape[0])
         propagate_mean(xs, float(omega_meas), float(dt), float(self.tau_a), self._mean_table,
                        out)
         for i, proc in self._generic_ops:                # error blocks of other kinds

@@ -69,8 +69,11 @@ def gyro_rate_from_volts(volts: float, cfg: Mapping[str, Any]) -> float:
     return GyroParams.from_config(cfg).rate_from_volts(volts)
 
 
+_ACCEPTED = PushResult(True)      # (immutable: one for every sample)
+
+
 def _accept(core: Any, meas: Measurement) -> PushResult:
-    return PushResult(True)       # the held rate was set before the prediction
+    return _ACCEPTED              # the held rate was set before the prediction
 
 
 def _clockwise(rate_ccw: float, cfg: Mapping[str, Any]) -> float:

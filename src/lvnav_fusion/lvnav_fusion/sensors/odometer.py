@@ -52,6 +52,7 @@ COUNT_MODULUS = 2**32
 PULSE_RATE_WEIGHT = 0.1      # smoothing of the pulse rate used as N in Eq. 5.28
 NAME = 'odometer'
 _V, _A = int(State.V), int(State.A)         # plain ints index faster than the enum
+_ACCEPTED = PushResult(True)                # (immutable: one for every count)
 
 
 @dataclass(frozen=True)
@@ -184,7 +185,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
     count = float(meas.value[0])
     if aux.count is None:
         _rereference(core, count, meas.stamp)
-        return PushResult(True)
+        return _ACCEPTED
     delta = (count - aux.count) % COUNT_MODULUS           # a 2**32 wrap is legal
     interval = meas.stamp - aux.count_t
     if delta > COUNT_MODULUS // 2:
@@ -194,7 +195,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
         _rereference(core, count, meas.stamp)
         return PushResult(False, 'implausible')
     if aux.initialized and interval < float(model.period_s) - 1e-6:
-        return PushResult(True)               # differenced over the filter period T
+        return _ACCEPTED                      # differenced over the filter period T
     aux.count, aux.count_t = count, meas.stamp
     aux.speed = delta * p.scale_m / interval
     # The N of the bias terms of Eq. 5.28 (S_b N + K_Sb V N): the counted N carries this
@@ -207,7 +208,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
     aux.pulse_rate = rate if aux.pulse_rate is None else (
         aux.pulse_rate + PULSE_RATE_WEIGHT * (rate - aux.pulse_rate))
     if not aux.initialized or 'odo_sf_bias' not in model.index:
-        return PushResult(True)
+        return _ACCEPTED
     distance = delta * p.scale_m
     rec = core.ekf.update(NAME, np.array((distance,)), meas.cov, stamp=meas.stamp,
                           consider=core.consider_states(meas.stamp),
@@ -218,7 +219,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
                                                    pulses=pulses, interval_s=interval))
         else:
             _restart_phase(core)
-    return PushResult(rec.accepted, rec.reason, rec)
+    return tuple.__new__(PushResult, (rec.accepted, rec.reason, rec))   # (no __new__ frame)
 
 
 def _rereference(core: Any, count: float, stamp: float) -> None:
