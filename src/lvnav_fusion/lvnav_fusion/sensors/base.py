@@ -60,6 +60,8 @@ class Kind:
     or ``linear_args(model, nominal, T)``: every sample's at once, arrays of length K, for
     a kind whose ``H`` does not read the position: its rows are computed once per
     distinct state-without-position and arguments);
+    ``rows(model, x, **kwargs)``, for a kind whose ``h(x)`` is ``H x`` given its
+    arguments, is ``measure``'s ``H`` alone (the EKF forms ``h`` in its compiled update);
     ``on_record(core, meas)`` applies a record (``note(core, meas)`` runs first, even
     before the start); ``check(value)`` is a record check beyond finiteness (``''`` or
     the reason). A kind with ``start_cov`` is a position that can start the filter
