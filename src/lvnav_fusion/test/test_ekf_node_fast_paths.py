@@ -101,8 +101,11 @@ def test_enu_conversions_at_a_cached_datum_are_the_uncached_formula_bit_for_bit(
         lon = datum[1] + rng.normal(0.0, 0.05)
         h = datum[2] + rng.normal(0.0, 50.0)
         want = (frames.ecef_from_geodetic(lat, lon, h) - ecef0) @ rot.T
-        got = frames.enu_from_geodetic(lat, lon, h, *datum)
+        got = frames.enu_from_geodetic(np.float64(lat), lon, h, *datum)     # numpy's path
         assert got.tobytes() == want.tobytes()
+        one = frames.enu_from_geodetic(lat, lon, h, *datum)    # floats: sums, not OpenBLAS
+        assert type(lat) is float and one.shape == (3,)
+        np.testing.assert_allclose(one, want, rtol=0.0, atol=8 * np.spacing(np.abs(want)).max())
         e, n, u = rng.normal(0.0, 5000.0, size=3)
         enu = np.stack([np.asarray(e), np.asarray(n), np.asarray(u)], axis=-1)
         back = frames.geodetic_from_enu(e, n, u, *datum)

@@ -152,13 +152,28 @@ def enu_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike, h_m: ArrayLike,
     """Geodetic -> local ENU (..., 3) in metres at the datum ``(lat0, lon0, h0)``.
 
     Exact: ``R (ecef(p) - ecef(datum))`` with ``R`` the ECEF->ENU rotation at the datum.
+    One point in Python floats at a float datum (a node's fix) is computed in floats
+    (:func:`_enu_of_floats`): the same to the last bits or two, not bit for bit, as
+    numpy's ``@`` runs OpenBLAS's kernel, which rounds unlike any plain sum.
     """
+    if (type(lat_deg) is type(lon_deg) is type(h_m) is float
+            and type(lat0_deg) is type(lon0_deg) is type(h0_m) is float):
+        return np.array(_enu_of_floats(lat_deg, lon_deg, h_m, lat0_deg, lon0_deg, h0_m))
     ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
-    if type(lat_deg) is type(lon_deg) is type(h_m) is float:    # one fix (ekf_node): the
-        x, y, z = _ecef_of_floats(lat_deg, lon_deg, h_m)        # difference in floats (IEEE,
-        x0, y0, z0 = ecef0.tolist()                             # numpy's bit for bit)
-        return np.array((x - x0, y - y0, z - z0)) @ rot.T
     return (ecef_from_geodetic(lat_deg, lon_deg, h_m) - ecef0) @ rot.T
+
+
+def _enu_of_floats(lat_deg: float, lon_deg: float, h_m: float, lat0_deg: float,
+                   lon0_deg: float, h0_m: float) -> tuple[float, float, float]:
+    """:func:`enu_from_geodetic` of one point in floats: the ECEF difference (numpy's bit
+    for bit), then each ENU axis as the sum of its three products in order (~40 us less
+    than numpy's matrix-vector call in a cold callback)."""
+    (x0, y0, z0), rows = _datum_floats(lat0_deg, lon0_deg, h0_m)
+    x, y, z = _ecef_of_floats(lat_deg, lon_deg, h_m)
+    dx, dy, dz = x - x0, y - y0, z - z0
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
+    return (r00 * dx + r01 * dy + r02 * dz, r10 * dx + r11 * dy + r12 * dz,
+            r20 * dx + r21 * dy + r22 * dz)
 
 
 def _ecef_of_floats(lat_deg: float, lon_deg: float, h_m: float) -> tuple[float, float, float]:
@@ -216,6 +231,14 @@ def _datum(lat0_deg: float, lon0_deg: float, h0_m: float) -> tuple[np.ndarray, n
     if np.ndim(lat0_deg) == np.ndim(lon0_deg) == np.ndim(h0_m) == 0:
         return _datum_cached(float(lat0_deg), float(lon0_deg), float(h0_m))
     return ecef_from_geodetic(lat0_deg, lon0_deg, h0_m), _enu_rotation(lat0_deg, lon0_deg)
+
+
+@lru_cache(maxsize=16)
+def _datum_floats(lat0_deg: float, lon0_deg: float, h0_m: float
+                  ) -> tuple[tuple[float, ...], tuple[tuple[float, ...], ...]]:
+    """:func:`_datum_cached` as floats: the ECEF position and the rotation's rows."""
+    ecef0, rot = _datum_cached(lat0_deg, lon0_deg, h0_m)
+    return tuple(ecef0.tolist()), tuple(tuple(row) for row in rot.tolist())
 
 
 @lru_cache(maxsize=16)
