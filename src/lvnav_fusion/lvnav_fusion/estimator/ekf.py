@@ -203,7 +203,7 @@ class NavigationEKF:
         covariance_step(self._P, V, th_mid, self._basis.flat(dt), self._nonzeros,
                         self._pending_noise / (dt * dt), P)
         self._P = self.P_prior = P
-        self.x_prior = self.x.copy()
+        self.x_prior = self.x                # (no copy: x is replaced, never written in place)
         self._pending_x = None
         self._pending_dt = self._pending_turn = self._pending_noise = 0.0
 
