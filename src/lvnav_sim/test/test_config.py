@@ -94,3 +94,20 @@ def test_a_written_configuration_file_loads_back_with_its_preset_name(tmp_path):
     again = load_config(file=str(path))
     assert dict(again) == dict(cfg)
     assert again.preset == 'sa-off'
+
+
+def test_a_value_derived_from_a_configuration_is_computed_once_and_not_shared():
+    import pickle
+
+    cfg = load_config('sa-on')
+    calls = []
+
+    def scale(c):
+        calls.append(c)
+        return c['gyro.true_scale_factor_rad_s_per_v'] * 2.0
+
+    first = cfg.derived('twice', scale)
+    assert cfg.derived('twice', scale) == first and calls == [cfg]
+    other = cfg.replace(**{'gyro.true_scale_factor_rad_s_per_v': 1.0})
+    assert other.derived('twice', scale) == 2.0 and len(calls) == 2
+    assert pickle.loads(pickle.dumps(cfg)) == cfg

@@ -109,13 +109,7 @@ class Mount:
         are read once (read for every Imu message; a missing key raises inside it)."""
         if type(cfg) is not Config:
             return cls._of(cfg, name)
-        hit = _CONFIG_MOUNTS.get((id(cfg), name))
-        if hit is not None and hit[0] is cfg:
-            return hit[1]
-        if len(_CONFIG_MOUNTS) >= 16:
-            _CONFIG_MOUNTS.clear()
-        mount = _CONFIG_MOUNTS[(id(cfg), name)] = (cfg, cls._of(cfg, name))
-        return mount[1]
+        return cfg.derived(('mount', name), lambda c: cls._of(c, name))
 
     @classmethod
     def _of(cls, cfg: Mapping[str, Any], name: str) -> Mount:
@@ -152,10 +146,6 @@ class Mount:
             return q_sensor
         x, y, z, w = self.q
         return quaternion_multiply(q_sensor, (-x, -y, -z, w))
-
-
-#: (id of a Config, input name) -> (that Config, its mount): Mount.from_config's.
-_CONFIG_MOUNTS: dict[tuple[int, str], tuple[Config, Mount]] = {}
 
 
 @lru_cache(maxsize=64)

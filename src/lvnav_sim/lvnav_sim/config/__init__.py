@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Hashable, Iterator, Mapping
 from functools import lru_cache
 from importlib import resources
 from typing import Any
@@ -203,11 +203,22 @@ def _validate_windows(key: str, value: Any, spec: Mapping[str, Any]) -> tuple:
 class Config(Mapping[str, Any]):
     """A validated, immutable system description: dotted key -> value (SI units)."""
 
-    __slots__ = ('_values', 'preset')
+    __slots__ = ('_derived', '_values', 'preset')
 
     def __init__(self, values: Mapping[str, Any], preset: str = '') -> None:
         self._values = dict(values)
         self.preset = preset
+        self._derived: dict[Hashable, Any] = {}
+
+    def derived(self, key: Hashable, make: Callable[[Config], Any]) -> Any:
+        """``make(self)``, computed once per configuration (it never changes) and kept
+        under ``key``: what a reader of every message builds from the same keys (a gyro's
+        scale factor, a mount), read once instead of per message."""
+        try:
+            return self._derived[key]
+        except KeyError:
+            value = self._derived[key] = make(self)
+            return value
 
     def __getitem__(self, key: str) -> Any:
         try:
