@@ -16,8 +16,9 @@ numpy only; arguments may be scalars or arrays (broadcast).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -119,23 +120,47 @@ def ecef_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike,
 def geodetic_from_ecef(ecef: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ECEF (..., 3) m -> WGS-84 (lat deg, lon deg, h m), Bowring's iteration."""
     p_ecef = np.asarray(ecef, dtype=float)
-    x, y, z = p_ecef[..., 0], p_ecef[..., 1], p_ecef[..., 2]
-    lon = np.arctan2(y, x)
-    p = np.hypot(x, y)
-    beta = np.arctan2(z, (1.0 - WGS84_F) * p)  # reduced latitude, first guess
+    return _bowring(p_ecef[..., 0], p_ecef[..., 1], p_ecef[..., 2], _NUMPY)
+
+
+class _Ops(NamedTuple):
+    """The functions Bowring's iteration calls: numpy's ufuncs, or ``math``'s for one
+    point in floats (libm's, as numpy's are: the same results bit for bit, tested)."""
+
+    atan2: Callable[[Any, Any], Any]
+    hypot: Callable[[Any, Any], Any]
+    sin: Callable[[Any], Any]
+    cos: Callable[[Any], Any]
+    sqrt: Callable[[Any], Any]
+    degrees: Callable[[Any], Any]
+    converged: Callable[[Any], bool]
+
+
+_NUMPY = _Ops(np.arctan2, np.hypot, np.sin, np.cos, np.sqrt, np.degrees,
+              lambda step: bool(np.all(np.abs(step) < 1e-13)))
+#: ``hypot`` numpy's even for floats: ``math.hypot`` rounds its own way (the test fails).
+_MATH = _Ops(math.atan2, lambda x, y: float(np.hypot(x, y)), math.sin, math.cos, math.sqrt,
+             math.degrees, lambda step: abs(step) < 1e-13)
+
+
+def _bowring(x: Any, y: Any, z: Any, m: _Ops) -> tuple[Any, Any, Any]:
+    """ECEF -> (lat deg, lon deg, h m) by Bowring's iteration with the functions ``m``."""
+    lon = m.atan2(y, x)
+    p = m.hypot(x, y)
+    beta = m.atan2(z, (1.0 - WGS84_F) * p)  # reduced latitude, first guess
     lat = beta
     for _ in range(10):
-        lat_new = np.arctan2(z + _EP2 * _B * np.sin(beta) ** 3,
-                             p - _E2 * WGS84_A * np.cos(beta) ** 3)
-        beta = np.arctan2((1.0 - WGS84_F) * np.sin(lat_new), np.cos(lat_new))
-        done = np.all(np.abs(lat_new - lat) < 1e-13)
+        lat_new = m.atan2(z + _EP2 * _B * m.sin(beta) ** 3,
+                          p - _E2 * WGS84_A * m.cos(beta) ** 3)
+        beta = m.atan2((1.0 - WGS84_F) * m.sin(lat_new), m.cos(lat_new))
+        done = m.converged(lat_new - lat)
         lat = lat_new
         if done:
             break
-    sl = np.sin(lat)
-    n = WGS84_A / np.sqrt(1.0 - _E2 * sl * sl)
-    h = p * np.cos(lat) + (z + _E2 * n * sl) * sl - n
-    return np.degrees(lat), np.degrees(lon), h
+    sl = m.sin(lat)
+    n = WGS84_A / m.sqrt(1.0 - _E2 * sl * sl)
+    h = p * m.cos(lat) + (z + _E2 * n * sl) * sl - n
+    return m.degrees(lat), m.degrees(lon), h
 
 
 def _enu_rotation(lat0_deg: float, lon0_deg: float) -> np.ndarray:
@@ -194,33 +219,11 @@ def geodetic_from_enu(east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike,
     ecef0, rot = _datum(lat0_deg, lon0_deg, h0_m)
     if type(east_m) is type(north_m) is type(up_m) is float:     # one point (ekf_node's
         x, y, z = (np.array((east_m, north_m, up_m)) @ rot + ecef0).tolist()   # fused fix)
-        return _geodetic_of_floats(x, y, z)
+        return _bowring(x, y, z, _MATH)
     enu = np.stack(np.broadcast_arrays(np.asarray(east_m, dtype=float),
                                        np.asarray(north_m, dtype=float),
                                        np.asarray(up_m, dtype=float)), axis=-1)
     return geodetic_from_ecef(enu @ rot + ecef0)
-
-
-def _geodetic_of_floats(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """:func:`geodetic_from_ecef` of one point with ``math`` (the same operations in the
-    same order, as :func:`_ecef_of_floats`; ``hypot`` numpy's, which is libm's, where
-    ``math.hypot`` rounds its own way): ~10x fewer calls than ~30 numpy scalar ufuncs."""
-    lon = math.atan2(y, x)
-    p = float(np.hypot(x, y))
-    beta = math.atan2(z, (1.0 - WGS84_F) * p)
-    lat = beta
-    for _ in range(10):
-        lat_new = math.atan2(z + _EP2 * _B * math.sin(beta) ** 3,
-                             p - _E2 * WGS84_A * math.cos(beta) ** 3)
-        beta = math.atan2((1.0 - WGS84_F) * math.sin(lat_new), math.cos(lat_new))
-        done = abs(lat_new - lat) < 1e-13
-        lat = lat_new
-        if done:
-            break
-    sl = math.sin(lat)
-    n = WGS84_A / math.sqrt(1.0 - _E2 * sl * sl)
-    h = p * math.cos(lat) + (z + _E2 * n * sl) * sl - n
-    return math.degrees(lat), math.degrees(lon), h
 
 
 def _datum(lat0_deg: float, lon0_deg: float, h0_m: float) -> tuple[np.ndarray, np.ndarray]:
