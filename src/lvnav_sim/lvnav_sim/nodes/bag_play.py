@@ -50,6 +50,10 @@ PUBLISHER_DEPTH = 1000
 DEFAULT_CLOCK_HZ = 40.0
 MAX_SLEEP_S = 0.05
 SETTLE_S = 0.5  # after --wait-for-subscribers saw every subscriber (see there)
+#: How long the player waits at the end for reliable subscribers to acknowledge (s): a
+#: burst (a bag of 6,074 messages within 2 us) to a subscriber slowed by a loaded machine
+#: was still unacknowledged after 5 s, and 30 % of four topics never arrived.
+ACK_WAIT_S = 30.0
 
 
 # --- pure helpers (no ROS graph) --------------------------------------------------------
@@ -248,8 +252,10 @@ class BagPlay(Node):
         total = sum(self.published.values())
         self.get_logger().info(f'published {total} messages')
 
-    def wait_for_acks(self, timeout_s: float = 5.0) -> None:
-        """Before exiting, let reliable subscribers acknowledge what was published."""
+    def wait_for_acks(self, timeout_s: float = ACK_WAIT_S) -> None:
+        """Before exiting, let reliable subscribers acknowledge what was published (at
+        most ``timeout_s`` in all): what is not acknowledged when the process ends is
+        lost, never re-sent."""
         deadline = time.monotonic() + timeout_s
         for topic, pub in self.pubs.items():
             left = max(deadline - time.monotonic(), 0.0)
