@@ -5,6 +5,7 @@ them."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -52,12 +53,12 @@ class Estimate:
 
     def get(self, name: str) -> float:
         """One state by name."""
-        return float(self.x[self.names.index(name)])
+        return self.x.item(self.names.index(name))
 
     def std(self, name: str) -> float:
-        """Standard deviation of one state."""
+        """Standard deviation of one state (``math.sqrt``: correctly rounded, as numpy's)."""
         i = self.names.index(name)
-        return float(np.sqrt(max(self.P[i, i], 0.0)))
+        return math.sqrt(max(self.P.item(i, i), 0.0))
 
 
 class PushResult(NamedTuple):

@@ -219,13 +219,14 @@ def sensor_error_values(est: Estimate) -> dict[str, float]:
             out[key] = est.get(state)
             out[sigma_key] = est.std(state)
     if 'gps_lambda_x' in est.names:
-        i = {n: est.names.index(n) for n in est.names}
+        i = {n: k for k, n in enumerate(est.names)}
         dgps = est.gps_mode == 'dgps'
+        x, P = est.x, est.P
         for axis, name in (('x', 'east'), ('y', 'north')):
             rows = [i[f'gps_lambda_{axis}']] + ([i[f'gps_xi_{axis}']] if dgps else [])
-            out[f'gps_bias_{name}_m'] = float(sum(est.x[r] for r in rows))
-            out[f'gps_bias_{name}_sigma_m'] = float(math.sqrt(max(
-                sum(est.P[a, b] for a in rows for b in rows), 0.0)))
+            out[f'gps_bias_{name}_m'] = float(sum(x.item(r) for r in rows))
+            out[f'gps_bias_{name}_sigma_m'] = math.sqrt(max(
+                sum(P.item(a, b) for a in rows for b in rows), 0.0))
     return out
 
 

@@ -17,6 +17,10 @@ __all__ = ['CdrWriter', 'Status', 'diagnostic_array_cdr']
 Status = tuple[int, str, str, str, Sequence[tuple[str, str]]]
 
 
+_U32 = struct.Struct('<I')
+_ZEROS = tuple(b'\x00' * n for n in range(8))     # the padding before an n-aligned field
+
+
 class CdrWriter:
     """Appends CDR fields; alignment counted from after the 4-byte encapsulation."""
 
@@ -32,8 +36,10 @@ class CdrWriter:
 
     def string(self, text: str) -> None:
         data = text.encode() + b'\x00'
-        self.pack('I', len(data))
-        self.buf.extend(data)
+        buf = self.buf                   # (pack('I', ...) inline: the most frequent call)
+        buf.extend(_ZEROS[-(len(buf) - 4) % 4])
+        buf.extend(_U32.pack(len(data)))
+        buf.extend(data)
 
     def header(self, t_ns: int, frame: str) -> None:
         sec, nsec = divmod(int(t_ns), 1_000_000_000)
