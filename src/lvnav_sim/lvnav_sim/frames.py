@@ -103,30 +103,11 @@ def heading_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     return float(yaw_to_heading(yaw_from_quaternion(x, y, z, w)))
 
 
-def ecef_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike,
-                       h_m: ArrayLike = 0.0) -> np.ndarray:
-    """WGS-84 geodetic (deg, deg, m) -> ECEF (..., 3) in metres."""
-    lat = np.radians(np.asarray(lat_deg, dtype=float))
-    lon = np.radians(np.asarray(lon_deg, dtype=float))
-    h = np.asarray(h_m, dtype=float)
-    sl, cl = np.sin(lat), np.cos(lat)
-    n = WGS84_A / np.sqrt(1.0 - _E2 * sl * sl)
-    x = (n + h) * cl * np.cos(lon)
-    y = (n + h) * cl * np.sin(lon)
-    z = (n * (1.0 - _E2) + h) * sl
-    return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
-
-
-def geodetic_from_ecef(ecef: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ECEF (..., 3) m -> WGS-84 (lat deg, lon deg, h m), Bowring's iteration."""
-    p_ecef = np.asarray(ecef, dtype=float)
-    return _bowring(p_ecef[..., 0], p_ecef[..., 1], p_ecef[..., 2], _NUMPY)
-
-
 class _Ops(NamedTuple):
-    """The functions Bowring's iteration calls: numpy's ufuncs, or ``math``'s for one
+    """The functions the geodetic conversions call: numpy's ufuncs, or ``math``'s for one
     point in floats (libm's, as numpy's are: the same results bit for bit, tested)."""
 
+    radians: Callable[[Any], Any]
     atan2: Callable[[Any, Any], Any]
     hypot: Callable[[Any, Any], Any]
     sin: Callable[[Any], Any]
@@ -136,11 +117,35 @@ class _Ops(NamedTuple):
     converged: Callable[[Any], bool]
 
 
-_NUMPY = _Ops(np.arctan2, np.hypot, np.sin, np.cos, np.sqrt, np.degrees,
+_NUMPY = _Ops(np.radians, np.arctan2, np.hypot, np.sin, np.cos, np.sqrt, np.degrees,
               lambda step: bool(np.all(np.abs(step) < 1e-13)))
 #: ``hypot`` numpy's even for floats: ``math.hypot`` rounds its own way (the test fails).
-_MATH = _Ops(math.atan2, lambda x, y: float(np.hypot(x, y)), math.sin, math.cos, math.sqrt,
-             math.degrees, lambda step: abs(step) < 1e-13)
+_MATH = _Ops(math.radians, math.atan2, lambda x, y: float(np.hypot(x, y)), math.sin,
+             math.cos, math.sqrt, math.degrees, lambda step: abs(step) < 1e-13)
+
+
+def ecef_from_geodetic(lat_deg: ArrayLike, lon_deg: ArrayLike,
+                       h_m: ArrayLike = 0.0) -> np.ndarray:
+    """WGS-84 geodetic (deg, deg, m) -> ECEF (..., 3) in metres."""
+    x, y, z = _ecef(np.asarray(lat_deg, dtype=float), np.asarray(lon_deg, dtype=float),
+                    np.asarray(h_m, dtype=float), _NUMPY)
+    return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+
+
+def _ecef(lat_deg: Any, lon_deg: Any, h_m: Any, m: _Ops) -> tuple[Any, Any, Any]:
+    """Geodetic (deg, deg, m) -> ECEF x, y, z (m) with the functions ``m``."""
+    lat, lon = m.radians(lat_deg), m.radians(lon_deg)
+    sl, cl = m.sin(lat), m.cos(lat)
+    n = WGS84_A / m.sqrt(1.0 - _E2 * sl * sl)
+    return ((n + h_m) * cl * m.cos(lon), (n + h_m) * cl * m.sin(lon),
+            (n * (1.0 - _E2) + h_m) * sl)
+
+
+
+def geodetic_from_ecef(ecef: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ECEF (..., 3) m -> WGS-84 (lat deg, lon deg, h m), Bowring's iteration."""
+    p_ecef = np.asarray(ecef, dtype=float)
+    return _bowring(p_ecef[..., 0], p_ecef[..., 1], p_ecef[..., 2], _NUMPY)
 
 
 def _bowring(x: Any, y: Any, z: Any, m: _Ops) -> tuple[Any, Any, Any]:
@@ -194,22 +199,11 @@ def _enu_of_floats(lat_deg: float, lon_deg: float, h_m: float, lat0_deg: float,
     for bit), then each ENU axis as the sum of its three products in order (~40 us less
     than numpy's matrix-vector call in a cold callback)."""
     (x0, y0, z0), rows = _datum_floats(lat0_deg, lon0_deg, h0_m)
-    x, y, z = _ecef_of_floats(lat_deg, lon_deg, h_m)
+    x, y, z = _ecef(lat_deg, lon_deg, h_m, _MATH)
     dx, dy, dz = x - x0, y - y0, z - z0
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
     return (r00 * dx + r01 * dy + r02 * dz, r10 * dx + r11 * dy + r12 * dz,
             r20 * dx + r21 * dy + r22 * dz)
-
-
-def _ecef_of_floats(lat_deg: float, lon_deg: float, h_m: float) -> tuple[float, float, float]:
-    """:func:`ecef_from_geodetic` of one point with ``math`` (the same operations in the
-    same order; numpy's scalar sin, cos, sqrt and radians are libm's: bit for bit, tested),
-    ~10x fewer calls than through numpy's ufuncs."""
-    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    sl, cl = math.sin(lat), math.cos(lat)
-    n = WGS84_A / math.sqrt(1.0 - _E2 * sl * sl)
-    return ((n + h_m) * cl * math.cos(lon), (n + h_m) * cl * math.sin(lon),
-            (n * (1.0 - _E2) + h_m) * sl)
 
 
 def geodetic_from_enu(east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike,
