@@ -2,7 +2,14 @@
 
 import pytest
 
-from lvnav_sim.config import Config, ConfigError, list_presets, load_config, parse_set_arguments
+from lvnav_sim.config import (
+    Config,
+    ConfigError,
+    derived,
+    list_presets,
+    load_config,
+    parse_set_arguments,
+)
 
 
 def test_defaults_hold_the_appendix_a_values():
@@ -111,3 +118,5 @@ def test_a_value_derived_from_a_configuration_is_computed_once_and_not_shared():
     other = cfg.replace(**{'gyro.true_scale_factor_rad_s_per_v': 1.0})
     assert other.derived('twice', scale) == 2.0 and len(calls) == 2
     assert pickle.loads(pickle.dumps(cfg)) == cfg
+    assert derived(cfg, 'twice', scale) == first and len(calls) == 2      # kept on a Config
+    assert derived(dict(cfg), 'twice', scale) == first and len(calls) == 3   # not on a dict

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from lvnav_sim.config import Config
+from lvnav_sim.config import derived
 
 __all__ = ['MOUNTED_READERS', 'TF_MOUNT_KEY', 'TF_STATIC_INPUT', 'Mount', 'StaticMounts',
            'TfStaticMounts', 'input_prefix', 'quaternion_multiply',
@@ -107,9 +107,7 @@ class Mount:
         has one, else ``fusion.<name>.mount_{roll,pitch,yaw}_deg`` (identity when
         ``name`` has none). A :class:`~lvnav_sim.config.Config` is immutable: its mounts
         are read once (read for every Imu message; a missing key raises inside it)."""
-        if type(cfg) is not Config:
-            return cls._of(cfg, name)
-        return cfg.derived(('mount', name), lambda c: cls._of(c, name))
+        return derived(cfg, ('mount', name), lambda c: cls._of(c, name))
 
     @classmethod
     def _of(cls, cfg: Mapping[str, Any], name: str) -> Mount:

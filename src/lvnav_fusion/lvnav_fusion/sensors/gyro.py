@@ -29,7 +29,7 @@ import numpy as np
 
 from lvnav_fusion.estimator.records import Measurement, PushResult
 from lvnav_fusion.sensors.base import Input, Kind, OutputRow, Ranks, ReferenceBlock, Sensor
-from lvnav_sim.config import Config
+from lvnav_sim.config import derived
 
 __all__ = ['SENSOR', 'GyroParams', 'gyro_rate_from_volts', 'nominal_gyro_scale_factor']
 
@@ -65,17 +65,10 @@ def nominal_gyro_scale_factor(cfg: Mapping[str, Any]) -> float:
     return GyroParams.from_config(cfg).nominal_scale_factor
 
 
-def _params(cfg: Mapping[str, Any]) -> GyroParams:
-    """The gyro's parameters, read once per :class:`~lvnav_sim.config.Config` (every gyro
-    message converts its volts with them)."""
-    if type(cfg) is Config:
-        return cfg.derived('gyro.params', GyroParams.from_config)
-    return GyroParams.from_config(cfg)
-
-
 def gyro_rate_from_volts(volts: float, cfg: Mapping[str, Any]) -> float:
-    """Measured heading rate (rad/s, clockwise +) from gyro volts (Eq. 3.3)."""
-    return _params(cfg).rate_from_volts(volts)
+    """Measured heading rate (rad/s, clockwise +) from gyro volts (Eq. 3.3); the
+    parameters read once per configuration (every gyro message converts with them)."""
+    return derived(cfg, 'gyro.params', GyroParams.from_config).rate_from_volts(volts)
 
 
 _ACCEPTED = PushResult(True)      # (immutable: one for every sample)

@@ -26,6 +26,7 @@ from lvnav_sim.errors import LvnavSimError
 __all__ = [
     'Config',
     'ConfigError',
+    'derived',
     'list_presets',
     'load_config',
     'parse_set_arguments',
@@ -268,6 +269,15 @@ class Config(Mapping[str, Any]):
             raise ConfigError('configuration must be a mapping of keys')
         preset = tree.pop('preset', '') or ''
         return build_config({}, flatten(tree), preset=preset)
+
+
+def derived(cfg: Mapping[str, Any], key: Hashable, make: Callable[[Any], Any]) -> Any:
+    """``make(cfg)``: kept on ``cfg`` when it is a :class:`Config` (:meth:`Config.derived`,
+    immutable), computed again for any other mapping (a ``ChainMap`` over a Config with a
+    mount from /tf_static)."""
+    if type(cfg) is Config:
+        return cfg.derived(key, make)
+    return make(cfg)
 
 
 def build_config(base: Mapping[str, Any], overrides: Mapping[str, Any],
