@@ -15,9 +15,15 @@ from lvnav_sim.testing import launch, stop, wait_until
 
 pytestmark = pytest.mark.ros
 
-DRIVE = ['-p', 'gps.mode:=sa_off', '-p', 'run.duration_s:=40.0', '-p', 'seed:=5',
+DURATION_S, TURN_START_S = 40.0, 15.0
+# ekf_node's inputs in this drive: sim_node starts the drive once they are matched (CI,
+# stop 22: without the wait, discovery under load took ~1.6 s wall, 16 s of the drive at
+# 10x, and the filter began mid-turn: it saw 71 of the 90 degrees)
+INPUTS = ("['/lvnav/gyro/volts', '/lvnav/odometer/pulses', '/lvnav/gps/fix', "
+          "'/lvnav/compass/heading']")
+DRIVE = ['-p', 'gps.mode:=sa_off', '-p', f'run.duration_s:={DURATION_S}', '-p', 'seed:=5',
          '-p', "gps.outages:='[]'", '-p', 'trajectory.kind:=turn90',
-         '-p', 'trajectory.turn_start_s:=15.0', '-p', 'compass.enabled:=true']
+         '-p', f'trajectory.turn_start_s:={TURN_START_S}', '-p', 'compass.enabled:=true']
 
 
 def _ns(header):
@@ -58,11 +64,17 @@ def _run_drive(ros_context, tmp_path, ekf_args, name):
         assert wait_until(lambda: node.count_publishers('/lvnav/fusion/odometry') >= 1,
                           30.0, spin=spin), log()
         sim = launch('lvnav_sim', 'sim_node', log_path=tmp_path / 'sim.log',
-                     ros_args=[*DRIVE, '-p', 'run.real_time_factor:=10.0'])
+                     ros_args=[*DRIVE, '-p', 'run.real_time_factor:=10.0',
+                               '-p', 'wait_for_subscribers:=1', '-p', f'wait_for_topics:={INPUTS}'])
         done = wait_until(lambda: sim.poll() is not None, 120.0, spin=spin)
+        # the drive's last second estimated (however far a loaded machine leaves ekf_node
+        # behind), then what is still in flight
+        latest_s = lambda: max((_ns(m.header) for m in heard['odom']), default=0) * 1e-9  # noqa: E731
+        reached = wait_until(lambda: latest_s() >= DURATION_S - 1.0, 60.0, spin=spin)
+        wait_until(lambda: False, 1.0, spin=spin)        # the last TF and fixes in flight
         n = len(heard['odom'])
-        wait_until(lambda: False, 1.0, spin=spin)        # the last estimates in flight
         assert done and n > 100, f"{n} estimates; log:\n{log()}"
+        assert reached, f'estimates heard up to {latest_s():.2f} s of {DURATION_S} s'
         assert ekf.poll() is None, log()
     finally:
         if sim is not None:
@@ -114,6 +126,7 @@ def test_tf_composes_to_the_fused_pose_odom_never_jumps_and_the_fix_is_the_estim
     # stamp turn map -> odom, not odom -> base_link)
     first = odom_base[stamps[0]]
     assert first[:2] == (0.0, 0.0)
+    assert stamps[0] * 1e-9 < TURN_START_S - 5.0     # the filter ran before the turn
     # odom -> base_link moves by the previous estimate's speed and yaw rate only (a chord
     # of the arc, never longer than V dt); the fused pose in map also jumps at updates
     odom_excess, map_excess = [], []

@@ -92,6 +92,8 @@ def test_every_topic_arrives_with_its_type_frame_and_sim_time_stamp(ros_context,
     ('gps.bogus_key:=1', "unknown configuration key 'gps.bogus_key'"),
     ('datum.latitude_deg:=95.0', r'datum.latitude_deg: 95.0 is out of range'),
     ('compass.disturbance_psd:="3 m"', 'compass.disturbance_psd: .* has the wrong unit'),
+    ("wait_for_topics:=['/lvnav/gyro/volts', '/gps/fix']",
+     r'wait_for_topics: sim_node publishes no /gps/fix \(its topics: .*/lvnav/gyro/volts'),
 ])
 def test_bad_parameter_stops_the_node_at_start_naming_the_key(tmp_path, param, needle):
     import re

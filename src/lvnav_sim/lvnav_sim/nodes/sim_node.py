@@ -18,7 +18,11 @@ Parameters
 - ``wait_for_subscribers`` (default 0): before sim time starts, wait until every sensor
   topic has at least this many matched subscribers (then 0.5 s more for the other side of
   the DDS match), at most ``wait_timeout_s`` (default 15 s) wall seconds, so that
-  recorders and filters started first miss nothing.
+  recorders and filters started first miss nothing;
+- ``wait_for_topics`` (string array, default ``[]``: every topic the run publishes): the
+  topics that wait, e.g. a filter's inputs only (``ekf_node`` takes neither the truth
+  nor ``/lvnav/gyro/imu``); a name that is none of sim_node's topics is a configuration
+  error.
 An unknown key or a bad value is reported (naming the key and the allowed range) and
 the process exits with status 2 before publishing anything.
 
@@ -38,6 +42,7 @@ import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
@@ -87,6 +92,8 @@ class SimNode(Node):
                               ('wait_for_subscribers', 0), ('wait_timeout_s', 15.0)):
             if name not in overrides:
                 self.declare_parameter(name, default)
+        if 'wait_for_topics' not in overrides:
+            self.declare_parameter('wait_for_topics', Parameter.Type.STRING_ARRAY)
         self.sim = Simulator(self.cfg)
         self.rtf = float(self.cfg['run.real_time_factor'])
         self.duration_ns = round(float(self.cfg['run.duration_s']) * 1e9)
@@ -102,6 +109,7 @@ class SimNode(Node):
         self._fill()
         self.wall0: float | None = None  # sim time 0 is the first timer tick
         self.wait_for = int(self.get_parameter('wait_for_subscribers').value)
+        self.waiting = self._waiting_publishers()
         self.wait_until = time.monotonic() + float(self.get_parameter('wait_timeout_s').value)
         self.matched_at: float | None = None
         self.clock_ns = -1
@@ -157,20 +165,32 @@ class SimNode(Node):
             self._diagnostics()
             self.get_logger().info(f'run complete: {sum(self.counts.values())} messages')
 
+    def _waiting_publishers(self) -> dict:
+        """The publishers ``wait_for_subscribers`` waits on (``wait_for_topics``)."""
+        # declared with a type and no value when not given: get_parameter would raise
+        topics = self.get_parameter_or('wait_for_topics', None).value or ()
+        if isinstance(topics, str) or not all(isinstance(t, str) for t in topics):
+            raise ConfigError(f'wait_for_topics: a list of topic names, got {topics!r}')
+        unknown = sorted(set(topics) - set(TOPICS))
+        if unknown:
+            raise ConfigError(f'wait_for_topics: sim_node publishes no {", ".join(unknown)} '
+                              f'(its topics: {", ".join(sorted(TOPICS))})')
+        return {t: self._publisher(t) for t in topics} or self.pubs
+
     def _subscribers_ready(self) -> bool:
-        """True once every sensor topic has ``wait_for_subscribers`` matched subscribers
+        """True once every waiting topic has ``wait_for_subscribers`` matched subscribers
         (plus a 0.5 s settle), or when the wait times out (logged)."""
         if self.wait_for <= 0:
             return True
         now = time.monotonic()
         if now > self.wait_until:
-            short = sorted(t for t, p in self.pubs.items()
+            short = sorted(t for t, p in self.waiting.items()
                            if p.get_subscription_count() < self.wait_for)
             self.get_logger().warning(f'starting without {self.wait_for} subscriber(s) on '
                                       f'{", ".join(short)}')
             self.wait_for = 0
             return True
-        if all(p.get_subscription_count() >= self.wait_for for p in self.pubs.values()):
+        if all(p.get_subscription_count() >= self.wait_for for p in self.waiting.values()):
             if self.matched_at is None:
                 self.matched_at = now
             return now - self.matched_at >= 0.5

@@ -18,7 +18,7 @@ __all__ = ['NODE_PARAMETERS', 'ROS_PARAMETERS', 'config_from_parameters', 'param
 
 #: Parameters a node takes besides the configuration keys (``sim_node``'s).
 NODE_PARAMETERS = ('preset', 'config_file', 'seed', 'wait_for_subscribers',
-                   'wait_timeout_s')
+                   'wait_for_topics', 'wait_timeout_s')
 #: Parameters rclpy declares on every node.
 ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
