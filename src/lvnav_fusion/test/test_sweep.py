@@ -74,6 +74,36 @@ def test_point_ids_are_distinct_and_stable_across_parses():
     assert [p.id for p in first] == [p.id for p in second]
 
 
+def _documented_id(spec, point):
+    """The point identity as documented (sweep/grid.py ``_PointIds``), encoded whole."""
+    import hashlib
+
+    from lvnav_fusion.sweep.spec import _value_text
+
+    ident = {'preset': spec.preset,
+             'overrides': {k: _value_text(v) for k, v in point.overrides.items()},
+             'at': list(spec.at) if spec.at is not None else None, 'budget': spec.budget,
+             'monte_carlo': [spec.monte_carlo_runs, spec.monte_carlo_seed]}
+    blob = json.dumps(ident, sort_keys=True).encode()
+    return hashlib.sha1(blob, usedforsecurity=False).hexdigest()[:16]
+
+
+def test_point_ids_are_the_sha1_of_the_documented_json_and_those_written_before():
+    from importlib import resources
+
+    from lvnav_fusion.sweep import load_sweep
+
+    selection = load_sweep(resources.files('lvnav_fusion').joinpath(
+        'config', 'sweeps', 'sensor-selection.yaml'))      # windows, strings, numbers
+    runs = _spec(compute={'budget': False, 'monte_carlo': {'runs': 3, 'seed': 2}})
+    for spec in (selection, _spec(at=['end', 5.0]), runs):
+        points = grid(spec)
+        assert [p.id for p in points] == [_documented_id(spec, p) for p in points]
+    # resume finds the rows of outputs written by earlier versions (ids of 2026-12-17)
+    assert [p.id for p in grid(selection)[:3]] == [
+        '9c86449b405dc386', '7e7544b75675db20', 'f3f0e1f0436266af']
+
+
 def test_point_id_changes_with_what_is_computed():
     plain = grid(_spec())[0].id
     assert grid(_spec(at=[5.0]))[0].id != plain

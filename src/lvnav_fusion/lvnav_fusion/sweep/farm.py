@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import pickle
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from typing import Any
 
 from lvnav_fusion.sweep.evaluate import (
@@ -155,12 +154,11 @@ class _Farm:
     def __init__(self, spec: SweepSpec, todo: Sequence[Point], client, chunk_size: int,
                  n_workers: int, point_fn) -> None:
         self.spec = spec
-        tasks = tasks_for(spec, todo)
-        budget_tasks = [replace(t, monte_carlo_runs=0) for t in tasks]
         self.futures: list[Any] = []
         self.kind: dict[str, tuple[str, Any]] = {}
         self.pending: dict[str, dict[str, Any]] = {}
         if spec.budget:
+            budget_tasks = tasks_for(spec, todo, monte_carlo_runs=0)
             starts = range(0, len(budget_tasks), chunk_size)
             homes = _homes(client, len(starts))
             for i, home in zip(starts, homes, strict=True):
@@ -172,7 +170,7 @@ class _Farm:
         runs = spec.monte_carlo_runs
         if runs:
             batch = max(1, math.ceil(runs / (2 * n_workers)))
-            for task in tasks:
+            for task in tasks_for(spec, todo):
                 seeds = list(range(spec.monte_carlo_seed, spec.monte_carlo_seed + runs))
                 batches = [seeds[i:i + batch] for i in range(0, runs, batch)]
                 self.pending[task.point.id] = {

@@ -38,29 +38,53 @@ class PointTask:
     top_groups: int
 
 
-def _point_id(spec: SweepSpec, overrides: Mapping[str, Any]) -> str:
-    """A stable identity of what a point computes: resume matches rows by it."""
-    ident = {
-        'preset': spec.preset,
-        'overrides': {k: _value_text(v) for k, v in sorted(overrides.items())},
-        'at': list(spec.at) if spec.at is not None else None,
-        'budget': spec.budget,
-        'monte_carlo': [spec.monte_carlo_runs, spec.monte_carlo_seed],
-    }
-    blob = json.dumps(ident, sort_keys=True).encode()
-    return hashlib.sha1(blob, usedforsecurity=False).hexdigest()[:16]
+def _identity(spec: SweepSpec, override_texts: Any) -> dict[str, Any]:
+    """What a point computes, besides its overrides' texts."""
+    return {'preset': spec.preset, 'overrides': override_texts,
+            'at': list(spec.at) if spec.at is not None else None, 'budget': spec.budget,
+            'monte_carlo': [spec.monte_carlo_runs, spec.monte_carlo_seed]}
+
+
+class _PointIds:
+    """A stable identity of what a point computes, which resume matches rows by: the
+    first 16 hex digits of the sha1 of ``json.dumps(identity, sort_keys=True)``, the
+    overrides as ``{key: _value_text(value)}``. The JSON is made in pieces: the text
+    around the overrides once, each ``"key": "value text"`` once per value object of the
+    sweep (one encoding per point was 27 us, the most of :func:`grid` for 1000 points)."""
+
+    _MARK = '\x00overrides\x00'
+
+    def __init__(self, spec: SweepSpec) -> None:
+        self.head, self.tail = json.dumps(_identity(spec, self._MARK), sort_keys=True).split(
+            json.dumps(self._MARK))
+        self.pieces: dict[tuple[str, int], str] = {}
+        self.kept: list[Any] = []          # the values keyed by id() stay alive
+
+    def __call__(self, overrides: Mapping[str, Any]) -> str:
+        parts = []
+        for key in sorted(overrides):
+            value = overrides[key]
+            piece = self.pieces.get((key, id(value)))
+            if piece is None:
+                piece = f'{json.dumps(key)}: {json.dumps(_value_text(value))}'
+                self.pieces[key, id(value)] = piece
+                self.kept.append(value)
+            parts.append(piece)
+        blob = f'{self.head}{{{", ".join(parts)}}}{self.tail}'.encode()
+        return hashlib.sha1(blob, usedforsecurity=False).hexdigest()[:16]
 
 
 def grid(spec: SweepSpec) -> list[Point]:
     """The points of the sweep: the product of the axes (first axis slowest)."""
     points = []
+    point_id = _PointIds(spec)
     for index, combo in enumerate(product(*(axis.values for axis in spec.axes))):
         coords: dict[str, Any] = {}
         for axis, values in zip(spec.axes, combo, strict=True):
             coords.update(zip(axis.keys, values, strict=True))
         overrides = {**spec.fixed, **coords}
         points.append(Point(index=index, coords=coords, overrides=overrides,
-                            id=_point_id(spec, overrides)))
+                            id=point_id(overrides)))
     return points
 
 
@@ -75,9 +99,12 @@ def point_cost(spec: SweepSpec, coords: Mapping[str, Any]) -> float | None:
     return total
 
 
-def tasks_for(spec: SweepSpec, points: Iterable[Point]) -> list[PointTask]:
-    """One :class:`PointTask` per point."""
+def tasks_for(spec: SweepSpec, points: Iterable[Point],
+              monte_carlo_runs: int | None = None) -> list[PointTask]:
+    """One :class:`PointTask` per point (``monte_carlo_runs``: instead of the sweep's, 0
+    for budget tasks when the runs go in tasks of their own)."""
+    runs = spec.monte_carlo_runs if monte_carlo_runs is None else monte_carlo_runs
     return [PointTask(point=p, preset=spec.preset, at=spec.at, budget=spec.budget,
-                      monte_carlo_runs=spec.monte_carlo_runs,
+                      monte_carlo_runs=runs,
                       monte_carlo_seed=spec.monte_carlo_seed, top_groups=spec.top_groups)
             for p in points]
