@@ -113,7 +113,7 @@ def register(subparsers) -> None:
     p.add_argument('--workers', type=int, metavar='N',
                    help='worker processes of the local cluster (default: one per CPU)')
     p.add_argument('--chunk-size', type=int, metavar='N',
-                   help='points per Dask task (default: about 8 tasks per worker, <= 250)')
+                   help='points per Dask task (default: about 4 tasks per worker, <= 250)')
     p.add_argument('--retry-failed', action='store_true',
                    help='when resuming, recompute the points that failed before')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')

@@ -107,14 +107,20 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
 #: and client) besides its points: at 50 points of ~3 ms (gm-example) that was 10 % of
 #: the sweep; 250 of them are under a second.
 MAX_CHUNK = 250
+#: Tasks per worker by default: enough that an idle worker takes a loaded one's last
+#: chunk, few enough that Dask's per-task CPU stays small. 8 a worker cost 1,000
+#: gm-example points 18-24 % of the sweep's CPU on 1 worker and 20-22 % on 2; 4 a worker
+#: 11 % and 12-13 % (and 2 workers ran 897 against 736 points/s; A/B in one process,
+#: 2026-12-18).
+TASKS_PER_WORKER = 4
 
 
 def _auto_chunk(n_points: int, n_workers: int, block: int = 1) -> int:
-    """Points per Dask task: about 8 tasks per worker, at most :data:`MAX_CHUNK` points a
-    task; a multiple of ``block`` (the last axis's length: its points are neighbours in
-    the grid, and a task's points reuse each other's work, :mod:`.reuse`) while that
-    leaves at least two tasks per worker."""
-    size = max(1, min(MAX_CHUNK, math.ceil(n_points / max(1, 8 * n_workers))))
+    """Points per Dask task: about :data:`TASKS_PER_WORKER` tasks per worker, at most
+    :data:`MAX_CHUNK` points a task; a multiple of ``block`` (the last axis's length: its
+    points are neighbours in the grid, and a task's points reuse each other's work,
+    :mod:`.reuse`) while that leaves at least two tasks per worker."""
+    size = max(1, min(MAX_CHUNK, math.ceil(n_points / max(1, TASKS_PER_WORKER * n_workers))))
     if block > 1 and n_points >= 2 * max(1, n_workers) * block:
         size = math.ceil(size / block) * block
     return size
