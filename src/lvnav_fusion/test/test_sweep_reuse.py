@@ -101,3 +101,20 @@ def test_a_reused_budget_is_not_changed_by_its_prefix_points():
                  memo)
     assert memo.counts['prefix_hits'] == 1
     assert budget_point('sa-on', long, AT, memo) == first     # the stored run is intact
+
+
+def test_the_kept_filter_pass_is_unchanged_by_the_runs_that_share_it_and_results_are_read_only():
+    import numpy as np
+
+    memo = PointReuse()
+    base = {'gps.outages': [[200.0, 300.0]], 'run.duration_s': 300.0}
+    budget_point('sa-on', base, AT, memo)
+    kept = [a.copy() for a in next(iter(memo._filters.values()))]    # handed out, not copied
+    got = budget_point('sa-on', {**base, 'gps.noise_rms_m': 2.0}, AT, memo)   # a filter hit
+    assert memo.counts['filter_hits'] == 1
+    now = next(iter(memo._filters.values()))
+    assert all(np.array_equal(a, b) for a, b in zip(kept, now, strict=True))
+    _same(got, {**base, 'gps.noise_rms_m': 2.0})
+    stored = memo._results[0].result                               # kept and handed out
+    with pytest.raises(ValueError, match='read-only'):
+        stored.contributions[0, 0, 0] = 0.0

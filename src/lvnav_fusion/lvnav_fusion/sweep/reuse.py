@@ -84,13 +84,26 @@ def _head(problem: SensitivityProblem) -> bytes:
                     problem.P_r0, problem.P_f0, tuple(problem.output_names)])
 
 
+_RESULT_ARRAYS = ('times', 'contributions', 'total', 'deterministic', 'filter_mean_square')
+
+
+def _frozen(result: BudgetResult) -> BudgetResult:
+    """``result`` with its arrays read-only: kept in the memo and handed out as it is
+    (copying a 3000-step ``sa-on`` budget and its filter pass cost ~7 ms a point, 7-10 %
+    of it; a reader that wrote into a kept array would now get numpy's ValueError
+    instead of changing the next point's numbers)."""
+    for name in _RESULT_ARRAYS:
+        getattr(result, name).flags.writeable = False
+    return result
+
+
 def _prefix(result: BudgetResult, K: int) -> BudgetResult:
-    """The first K steps of a budget, as copies (the stored one stays intact)."""
+    """The first K steps of a kept budget: read-only views of its arrays, no copies."""
     return BudgetResult(
-        times=result.times[:K].copy(), output_names=list(result.output_names),
-        sources=list(result.sources), contributions=result.contributions[:K].copy(),
-        total=result.total[:K].copy(), deterministic=result.deterministic[:K].copy(),
-        filter_mean_square=result.filter_mean_square[:K].copy(),
+        times=result.times[:K], output_names=list(result.output_names),
+        sources=list(result.sources), contributions=result.contributions[:K],
+        total=result.total[:K], deterministic=result.deterministic[:K],
+        filter_mean_square=result.filter_mean_square[:K],
         superposition=result.superposition)
 
 
@@ -211,9 +224,8 @@ class PointReuse:
             self.counts['prefix_hits' if longer else 'runs'] += 1
         if longer is not None:
             return _prefix(longer.result, K)
-        result = run(problem, filter_pass=self._filter_pass)
-        # a copy is kept (the caller owns the one it gets; a prefix point gets its own)
-        kept = _Stored(head, sequence, times, _prefix(result, K))
+        result = _frozen(run(problem, filter_pass=self._filter_pass))
+        kept = _Stored(head, sequence, times, result)   # the caller's, read-only (_frozen)
         with self._lock:
             self._results.insert(0, kept)
             del self._results[self.max_results:]
@@ -236,9 +248,10 @@ class PointReuse:
                 self._filters[key] = hit
                 while len(self._filters) > self.max_filters:
                     self._filters.popitem(last=False)
-        # each run gets its own copy (a few ms: the kept one stays as computed, whatever
-        # the propagation does with its arrays; writable, as the compiled kernels take them)
-        return tuple(a.copy() for a in hit)
+        # the kept arrays themselves: the propagation only reads them (a test checks that
+        # they are unchanged by a run); writable, as the compiled kernels take them (a
+        # read-only array is another numba type: another compilation)
+        return hit
 
 
 _PROCESS: PointReuse | None = None
