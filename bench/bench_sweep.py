@@ -6,7 +6,10 @@ processes (loopback), made by ``lvnav sweep``'s own :func:`lvnav_fusion.sweep.op
 The cluster is started, and lvnav imported in its workers, before the clock starts (both
 reported apart as the start-up: a sweep pays them once, a plain loop in this process has
 them done already). Baseline for 1 worker: the same budgets in a plain loop in this process
-(no Dask), warmed by the same first points as the workers (``_warm``). "Budget share": the
+(no Dask), warmed by the same first points as the workers (``_warm``). The loop, the
+1-worker and the 2-worker sweep run in turn, ``GM_ROUNDS`` times with both clusters up;
+each ratio is taken within a round, the medians of the rounds are reported (with their
+range in the 'what' text): the host's speed drifts. "Budget share": the
 time spent inside the batched budget (``lvnav_fusion.analysis.budget.compute`` +
 ``snapshot``, timed inside the workers) over workers x wall time; the rest is Dask
 scheduling, pickling, the journal and the output. A small land-vehicle sweep (``sa-on``,
@@ -29,6 +32,8 @@ import os
 import tempfile
 import time
 from typing import Any
+
+import numpy as np
 
 from lvnav_fusion.sweep import budget_point, grid, open_client, parse_sweep, run_sweep
 from lvnav_fusion.sweep.farm import _auto_chunk
@@ -206,30 +211,66 @@ def _sa_on_rows(name: str, label: str, reuse: dict[str, float],
     }
 
 
+#: Rounds of the gm-example figures (the loop, 1 worker, 2 workers, in turn): the host's
+#: speed drifts between seconds (one sweep ran at 430 points/s, the next at 685), so each
+#: ratio is taken within a round and the median of the rounds is reported.
+GM_ROUNDS = 3
+
+
+def _gm_rounds(gm) -> tuple[list[dict[str, Any]], float]:
+    """``GM_ROUNDS`` rounds of (plain loop over 150 points, the 1-worker sweep, the
+    2-worker sweep), both clusters up throughout (an idle cluster costs ~0.01 core);
+    the 2-worker cluster's start-up seconds."""
+    rounds = []
+    with _cluster(1) as (one_client, _), _cluster(2) as (two_client, startup):
+        for _ in range(GM_ROUNDS):
+            loop, cpu_point = _serial(gm, 150)
+            one = _measure(one_client, gm, 1)
+            two = _measure(two_client, gm, 2)
+            rounds.append({'loop': loop, 'cpu_point': cpu_point, 'one': one, 'two': two,
+                           'vs_loop': one['points_per_s'] / loop,
+                           'scaling': two['points_per_s'] / one['points_per_s'],
+                           'share_one': 1.0 - one['point_cpu_s'] / one['cpu_s'],
+                           'share_two': 1.0 - two['point_cpu_s'] / two['cpu_s']})
+    return rounds, startup
+
+
+def _median(values) -> float:
+    return float(np.median(list(values)))
+
+
+def _spread(rounds, key: str, fmt: str = '.2f') -> str:
+    """``median (min-max over the rounds)`` of one per-round figure."""
+    vals = [r[key] for r in rounds]
+    return f'{_median(vals):{fmt}} ({min(vals):{fmt}}-{max(vals):{fmt}})'
+
+
 def run() -> dict[str, dict[str, Any]]:
     load = os.getloadavg()[0]
     gm, lv = parse_sweep(GM_1000), parse_sweep(SA_ON_4)
     _warm()                                            # as the workers are
-    before, cpu_before = _serial(gm, 150)
-    one = _sweep_on(gm, 1)
-    two = _sweep_on(gm, 2)
-    after, cpu_after = _serial(gm, 150)
-    serial = 0.5 * (before + after)                    # before and after: load drifts
-    cpu_point = 0.5 * (cpu_before + cpu_after)
+    rounds, startup = _gm_rounds(gm)
     sa_on = _sweep_on(lv, 2)
     (lv_reuse, lv_alone), (sel_reuse, sel_alone) = _reuse_ab([lv, _selection()])
     load_end = os.getloadavg()[0]
-    eff = {k: cpu_point * r['n'] / r['cpu_s'] for k, r in (('one', one), ('two', two))}
+    med = {k: _median(r[k] for r in rounds) for k in ('loop', 'cpu_point', 'vs_loop',
+                                                      'scaling', 'share_one', 'share_two')}
+    one = {k: _median(r['one'][k] for r in rounds) for k in rounds[0]['one']}
+    two = {k: _median(r['two'][k] for r in rounds) for k in rounds[0]['two']}
+    eff = {k: med['cpu_point'] * r['n'] / r['cpu_s'] for k, r in (('one', one), ('two', two))}
+    of = f'median of {GM_ROUNDS} rounds (loop, 1 worker, 2 workers in turn)'
     return {
         'sweep_gm1000_points_per_s_1worker': _row(
-            one['points_per_s'], 'points/s', '1000-point gm-example budget sweep, 1 Dask '
-            'worker; baseline: plain loop (150 points before and 150 after the sweeps)',
-            serial, one['points_per_s'] / serial),
+            one['points_per_s'], 'points/s', f'1000-point gm-example budget sweep, 1 Dask '
+            f'worker, {of}; baseline: plain loop over 150 points in each round; ratio: the '
+            f"median of the rounds' ratios, {_spread(rounds, 'vs_loop')}",
+            med['loop'], med['vs_loop']),
         'sweep_gm1000_points_per_s_2workers': _row(
             two['points_per_s'], 'points/s', f'same sweep, 2 workers; ratio = scaling over '
-            f'1 worker; the workers got {one["cores"]:.2f} / {two["cores"]:.2f} cores (load '
-            f'average {load:.1f} at the start, {load_end:.1f} at the end)',
-            one['points_per_s'], two['points_per_s'] / one['points_per_s']),
+            f"1 worker in each round, {_spread(rounds, 'scaling')}; the workers got "
+            f'{one["cores"]:.2f} / {two["cores"]:.2f} cores (load average {load:.1f} at the '
+            f'start, {load_end:.1f} at the end)',
+            one['points_per_s'], med['scaling']),
         'sweep_gm1000_cpu_efficiency_1worker': _row(
             eff['one'], 'fraction', 'plain-loop CPU s of the points / every CPU s of the '
             '1-worker sweep (this process: client, scheduler, nannies; the worker); above '
@@ -238,12 +279,12 @@ def run() -> dict[str, dict[str, Any]]:
         'sweep_gm1000_cpu_efficiency_2workers': _row(
             eff['two'], 'fraction', 'the same, 2 workers'),
         'sweep_gm1000_dask_overhead_share_1worker': _row(
-            1.0 - one['point_cpu_s'] / one['cpu_s'], 'fraction', '1 - CPU inside the points '
-            f'(timed in the worker) / every CPU s of the 1-worker sweep; '
+            med['share_one'], 'fraction', '1 - CPU inside the points (timed in the worker) '
+            f"/ every CPU s of the 1-worker sweep, {_spread(rounds, 'share_one', '.3f')}; "
             f'{one["n"] / one["tasks"]:.0f} points a task'),
         'sweep_gm1000_dask_overhead_share_2workers': _row(
-            1.0 - two['point_cpu_s'] / two['cpu_s'], 'fraction', 'the same, 2 workers; '
-            f'{two["n"] / two["tasks"]:.0f} points a task'),
+            med['share_two'], 'fraction', 'the same, 2 workers, '
+            f"{_spread(rounds, 'share_two', '.3f')}; {two['n'] / two['tasks']:.0f} points a task"),
         'sweep_gm1000_budget_share_1worker': _row(
             one['share'], 'fraction', 'time inside the batched budget / (workers x wall), '
             '1 worker'),
@@ -251,7 +292,7 @@ def run() -> dict[str, dict[str, Any]]:
             two['share'], 'fraction', 'time inside the batched budget / (workers x wall), '
             '2 workers'),
         'sweep_cluster_startup_2workers': _row(
-            two['startup_s'], 's', 'LocalCluster start with 2 worker processes and lvnav '
+            startup, 's', 'LocalCluster start with 2 worker processes and lvnav '
             'imported in them (not in the points/s)'),
         'sweep_sa_on_points_per_s_2workers': _row(
             sa_on['points_per_s'], 'points/s', f'4-point sa-on (19-state) budget sweep, 2 '
