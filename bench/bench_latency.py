@@ -6,7 +6,9 @@
   like an input minus that input's publish time (both on the probe's monotonic clock;
   includes two DDS hops on loopback and the probe's own executor: an upper bound of the
   node's latency). Aim (issue 15): p99 within 1.5x the relay's p99 measured in the same
-  run (the baseline of the p99 rows; the earlier aim was 2 ms); the 'what' text of
+  run (the baseline of the p99 rows; the earlier aim was 2 ms). The relay and the node
+  run in turn, ``ROUNDS`` times; the figures are those of the round whose p99 ratio is
+  the median (each round's ratio is listed: the host's speed drifts); the 'what' text of
   ``ekf_node_latency_p99`` says whether it is met. ``ekf_node_latency_p99_fix_stamps``:
   the same over the 2 % of samples whose stamp also carries a fix, a compass heading and an
   odometer count (the gyro sample completes them: four inputs applied, then published).
@@ -204,12 +206,32 @@ def _ms(value: float, baseline: float | None, what: str) -> dict:
             'ratio': value / baseline if baseline else None, 'what': what}
 
 
+#: Rounds of (relay, node) runs: the host's speed drifts (a p99 moves 1.2-1.6 ms between
+#: relay runs), so the ratio is taken within a round and the round of the median ratio
+#: is reported, every round's ratio in the 'what' text.
+ROUNDS = 3
+
+
+def _rounds() -> tuple[dict | None, dict | None, list[float]]:
+    """``(relay, node)`` figures of the round whose node p99 / relay p99 is the median of
+    :data:`ROUNDS` rounds, and every round's ratio (in run order)."""
+    runs = [(_node_latency(relay=True), _node_latency()) for _ in range(ROUNDS)]
+    paired = [(f, n) for f, n in runs if f is not None and n is not None]
+    if not paired:
+        return runs[0]
+    ratios = [n['p99'] / f['p99'] for f, n in paired]
+    middle = sorted(range(len(paired)), key=ratios.__getitem__)[len(paired) // 2]
+    return (*paired[middle], ratios)
+
+
 def run() -> dict[str, dict]:
     """The latency benchmarks (see the module docstring)."""
     out: dict[str, dict] = {}
-    floor = _node_latency(relay=True)
-    lat = _node_latency()
+    floor, lat, *rest = _rounds()
+    ratios = rest[0] if rest else []
     tf_off = _node_latency(node_args=('-p', 'publish_tf:=false'))
+    rounds = (f'; the round of the median ratio of {len(ratios)} (relay, node) rounds: '
+              + ', '.join(f'{r:.2f}x' for r in ratios)) if ratios else ''
     if floor is not None:
         out['latency_floor_relay_p50'] = _ms(
             floor['p50'], None,
@@ -224,7 +246,7 @@ def run() -> dict[str, dict]:
             'samples); baseline = the relay')
         out['ekf_node_latency_p99'] = _ms(
             lat['p99'], base99,
-            f'p99 of the same; baseline = the relay p99; {_aim(lat["p99"], base99)}')
+            f'p99 of the same; baseline = the relay p99; {_aim(lat["p99"], base99)}{rounds}')
         out['ekf_node_latency_p99_fix_stamps'] = _ms(
             lat['p99_fix'], base99, f"p99 over the {lat['n_fix']:.0f} stamps with a fix, "
             'heading and count; baseline = the relay p99')
