@@ -154,10 +154,11 @@ def _use_message(spec: Input, cfg: Mapping[str, Any], variance: float) -> bool:
             and variance > 0.0)
 
 
-def _positive_definite(what: str, cov: Any) -> None:
+def _positive_definite(what: str, cov: Any, which: str = 'position') -> None:
+    """``bad_covariance`` unless the symmetric ``cov`` is positive definite."""
     if np.linalg.eigvalsh(cov).min() <= 0.0:
         raise InputRejectedError('bad_covariance',
-                                 f'{what}: position covariance is not positive definite')
+                                 f'{what}: {which} covariance is not positive definite')
 
 
 def _unit_quaternion(name: str, q: Any) -> tuple[float, float, float, float]:
@@ -280,9 +281,7 @@ def _navsat_fix(spec: Input, msg: Any, cfg: Mapping[str, Any], datum: Datum | No
         _check_cov(name, c, 3)
         if cfg[spec.covariance_key] == 'message':
             cov = np.array(((c[0], c[1]), (c[3], c[4])))
-            if np.linalg.eigvalsh(cov).min() <= 0.0:
-                raise InputRejectedError('bad_covariance',
-                                         f'{name}: horizontal covariance is not positive definite')
+            _positive_definite(name, cov, 'horizontal')
     if datum is None:
         datum = (cfg['datum.latitude_deg'], cfg['datum.longitude_deg'], cfg['datum.altitude_m'])
     if not math.isfinite(alt):
