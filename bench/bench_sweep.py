@@ -7,7 +7,7 @@ The cluster is started, and lvnav imported in its workers, before the clock star
 reported apart as the start-up: a sweep pays them once, a plain loop in this process has
 them done already). Baseline for 1 worker: the same budgets in a plain loop in this process
 (no Dask), warmed by the same first points as the workers (``_warm``). The loop, the
-1-worker and the 2-worker sweep run in turn, ``GM_ROUNDS`` times with both clusters up;
+1-worker and the 2-worker sweep run in turn, ``GM_ROUNDS`` times (each sweep on a new cluster);
 each ratio is taken within a round, the medians of the rounds are reported (with their
 range in the 'what' text): the host's speed drifts. "Budget share": the
 time spent inside the batched budget (``lvnav_fusion.analysis.budget.compute`` +
@@ -219,20 +219,21 @@ GM_ROUNDS = 3
 
 def _gm_rounds(gm) -> tuple[list[dict[str, Any]], float]:
     """``GM_ROUNDS`` rounds of (plain loop over 150 points, the 1-worker sweep, the
-    2-worker sweep), both clusters up throughout (an idle cluster costs ~0.01 core);
-    the 2-worker cluster's start-up seconds."""
-    rounds = []
-    with _cluster(1) as (one_client, _), _cluster(2) as (two_client, startup):
-        for _ in range(GM_ROUNDS):
-            loop, cpu_point = _serial(gm, 150)
-            one = _measure(one_client, gm, 1)
-            two = _measure(two_client, gm, 2)
-            rounds.append({'loop': loop, 'cpu_point': cpu_point, 'one': one, 'two': two,
+    2-worker sweep), each sweep on a cluster of its own started for it (an idle cluster
+    kept up would add its schedulers' and nannies' ticks to this process's CPU, which
+    the overhead share counts); the median start-up seconds of the 2-worker cluster."""
+    rounds, startups = [], []
+    for _ in range(GM_ROUNDS):
+        loop, cpu_point = _serial(gm, 150)
+        one = _sweep_on(gm, 1)
+        two = _sweep_on(gm, 2)
+        startups.append(two['startup_s'])
+        rounds.append({'loop': loop, 'cpu_point': cpu_point, 'one': one, 'two': two,
                            'vs_loop': one['points_per_s'] / loop,
                            'scaling': two['points_per_s'] / one['points_per_s'],
                            'share_one': 1.0 - one['point_cpu_s'] / one['cpu_s'],
                            'share_two': 1.0 - two['point_cpu_s'] / two['cpu_s']})
-    return rounds, startup
+    return rounds, _median(startups)
 
 
 def _median(values) -> float:
@@ -258,7 +259,7 @@ def run() -> dict[str, dict[str, Any]]:
     one = {k: _median(r['one'][k] for r in rounds) for k in rounds[0]['one']}
     two = {k: _median(r['two'][k] for r in rounds) for k in rounds[0]['two']}
     eff = {k: med['cpu_point'] * r['n'] / r['cpu_s'] for k, r in (('one', one), ('two', two))}
-    of = f'median of {GM_ROUNDS} rounds (loop, 1 worker, 2 workers in turn)'
+    of = f'median of {GM_ROUNDS} rounds (loop, 1 worker, 2 workers in turn, a new cluster each)'
     return {
         'sweep_gm1000_points_per_s_1worker': _row(
             one['points_per_s'], 'points/s', f'1000-point gm-example budget sweep, 1 Dask '
