@@ -210,7 +210,8 @@ class PointReuse:
         return lin
 
     def analyse(self, problem: SensitivityProblem) -> BudgetResult:
-        """The batched sensitivity analysis of ``problem``, reusing what was seen."""
+        """The batched sensitivity analysis of ``problem``, reusing what was seen; its
+        arrays are read-only (the memo keeps them: :func:`_frozen`)."""
         head = _head(problem)
         sequence = _step_sequence(problem.steps, _ALL_FIELDS)
         times = np.asarray(problem.times, dtype=float)
