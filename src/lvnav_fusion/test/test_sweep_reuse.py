@@ -118,3 +118,23 @@ def test_the_kept_filter_pass_is_unchanged_by_the_runs_that_share_it_and_results
     stored = memo._results[0].result                               # kept and handed out
     with pytest.raises(ValueError, match='read-only'):
         stored.contributions[0, 0, 0] = 0.0
+
+
+def test_a_kept_budget_freezes_only_its_own_arrays_not_the_problems_times():
+    import numpy as np
+
+    from lvnav_fusion.analysis.sensitivity import BudgetResult
+
+    memo, seen = PointReuse(), []
+    analyse = memo.analyse
+
+    def spy(problem):
+        seen.append(problem)
+        return analyse(problem)
+    memo.analyse = spy
+    budget_point('sa-on', {'gps.outages': [[200.0, 300.0]], 'run.duration_s': 300.0}, AT,
+                 memo)
+    times = np.asarray(seen[0].times)
+    assert times.flags.writeable                       # the problem's (a build may keep it)
+    kept: BudgetResult = memo._results[0].result
+    assert not kept.times.flags.writeable and not np.shares_memory(kept.times, times)
