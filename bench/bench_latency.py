@@ -11,7 +11,9 @@
   the median (each round's ratio is listed: the host's speed drifts); the 'what' text of
   ``ekf_node_latency_p99`` says whether it is met. ``ekf_node_latency_p99_fix_stamps``:
   the same over the 2 % of samples whose stamp also carries a fix, a compass heading and an
-  odometer count (the gyro sample completes them: four inputs applied, then published).
+  odometer count (the gyro sample completes them: four inputs applied, then published);
+  ``..._odometer_stamps`` and ``..._gyro_only_stamps`` split the rest (18 % with a count,
+  80 % a gyro sample alone), each against the relay's p99 over the same stamps.
   ``ekf_node_callback_p50/p99``: the node's own figures from ``/diagnostics`` (callback
   entry of the last input -> estimate published; the filter work without DDS). The node
   and the probe spin rclpy's ``EventsExecutor``. ``latency_floor_relay_p50/p99``: the same
@@ -93,13 +95,17 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
     lat: list[float] = []
     lat_tf: list[float] = []
     lat_fix: list[float] = []
+    lat_odo: list[float] = []        # stamps with an odometer count (and no fix): in lat too
+    lat_plain: list[float] = []      # stamps with a gyro sample only: in lat too
     node_figures: dict[str, float] = {}
 
     def got(msg) -> None:
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if t in sent:
-            (lat_fix if (t - 10**9) % 10**9 == 0 else lat).append(
-                time.monotonic() - sent.pop(t))
+            dt = time.monotonic() - sent.pop(t)
+            (lat_fix if (t - 10**9) % 10**9 == 0 else lat).append(dt)
+            if (t - 10**9) % 10**9:
+                (lat_odo if (t - 10**9) % 10**8 == 0 else lat_plain).append(dt)
 
     def got_tf(msg) -> None:
         for tr in msg.transforms:
@@ -182,6 +188,11 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
     out = {'p50': float(np.percentile(ms, 50)), 'p99': float(np.percentile(ms, 99)),
            'n': float(ms.size), 'p99_fix': float(np.percentile(np.array(lat_fix) * 1e3, 99)),
            'n_fix': float(len(lat_fix))}
+    if len(lat_odo) >= 20:
+        odo_ms = np.array(lat_odo) * 1e3
+        plain = np.array(lat_plain) * 1e3
+        out.update({'p99_odo': float(np.percentile(odo_ms, 99)), 'n_odo': float(odo_ms.size),
+                    'p99_gyro_only': float(np.percentile(plain, 99))})
     if len(lat_tf) >= 100:
         ms_tf = np.array(lat_tf) * 1e3
         out.update({'tf_p50': float(np.percentile(ms_tf, 50)),
@@ -247,6 +258,16 @@ def run() -> dict[str, dict]:
         out['ekf_node_latency_p99'] = _ms(
             lat['p99'], base99,
             f'p99 of the same; baseline = the relay p99; {_aim(lat["p99"], base99)}{rounds}')
+        if 'p99_odo' in lat:
+            odo_base = floor.get('p99_odo') if floor else None
+            gyro_base = floor.get('p99_gyro_only') if floor else None
+            out['ekf_node_latency_p99_odometer_stamps'] = _ms(
+                lat['p99_odo'], odo_base, f"p99 over the {lat['n_odo']:.0f} stamps with an "
+                'odometer count and no fix (the count arrives just before the gyro sample '
+                'that completes the stamp); baseline = the relay\'s at the same stamps')
+            out['ekf_node_latency_p99_gyro_only_stamps'] = _ms(
+                lat['p99_gyro_only'], gyro_base, 'p99 over the stamps with only a gyro '
+                "sample; baseline = the relay's at the same stamps")
         out['ekf_node_latency_p99_fix_stamps'] = _ms(
             lat['p99_fix'], base99, f"p99 over the {lat['n_fix']:.0f} stamps with a fix, "
             'heading and count; baseline = the relay p99')
