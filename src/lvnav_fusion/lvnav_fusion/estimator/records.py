@@ -13,7 +13,7 @@ import numpy as np
 
 from lvnav_fusion.estimator.innovation import Innovation
 
-__all__ = ['Estimate', 'Measurement', 'PushResult']
+__all__ = ['ACCEPTED', 'Estimate', 'Measurement', 'PushResult']
 
 
 @dataclass(frozen=True)
@@ -68,3 +68,7 @@ class PushResult(NamedTuple):
     accepted: bool
     reason: str = ''
     innovation: Innovation | None = None
+
+
+#: A record accepted without an innovation (immutable: one for every such record).
+ACCEPTED = PushResult(True)

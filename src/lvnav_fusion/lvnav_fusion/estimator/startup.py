@@ -37,7 +37,7 @@ import numpy as np
 
 from lvnav_fusion import sensors
 from lvnav_fusion.estimator.filter_model import POSITION, FilterModel
-from lvnav_fusion.estimator.records import Measurement, PushResult
+from lvnav_fusion.estimator.records import ACCEPTED, Measurement, PushResult
 from lvnav_fusion.estimator.recovery import LockoutClock
 from lvnav_fusion.estimator.state import State
 from lvnav_sim.frames import wrap_angle
@@ -161,7 +161,7 @@ class StartUp:
         if heading is None:
             return PushResult(False, 'waiting_for_heading')
         self._start(meas, heading, heading_var)
-        return PushResult(True)
+        return ACCEPTED
 
     def start_at_fix(self, meas: Measurement, heading: float, heading_var: float,
                      speed: float | None = None) -> None:

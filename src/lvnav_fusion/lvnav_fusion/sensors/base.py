@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from lvnav_fusion.estimator.records import Measurement, PushResult
+from lvnav_fusion.estimator.records import ACCEPTED, Measurement, PushResult
 
 if TYPE_CHECKING:                       # only for the annotations
     from lvnav_fusion.analysis.reference_context import ReferenceContext
@@ -39,7 +39,7 @@ def fuse_after_start(core: FusionCore, meas: Measurement) -> PushResult:
     """The generic record path: accepted (kept by the kind's ``note``) before the filter
     starts, a gated update after."""
     if not core.initialized:
-        return PushResult(True)
+        return ACCEPTED
     return core.fuse(meas)
 
 

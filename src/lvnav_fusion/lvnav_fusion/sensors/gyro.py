@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from lvnav_fusion.estimator.records import Measurement, PushResult
+from lvnav_fusion.estimator.records import ACCEPTED, Measurement, PushResult
 from lvnav_fusion.sensors.base import Input, Kind, OutputRow, Ranks, ReferenceBlock, Sensor
 from lvnav_sim.config import derived
 
@@ -71,11 +71,8 @@ def gyro_rate_from_volts(volts: float, cfg: Mapping[str, Any]) -> float:
     return derived(cfg, 'gyro.params', GyroParams.from_config).rate_from_volts(volts)
 
 
-_ACCEPTED = PushResult(True)      # (immutable: one for every sample)
-
-
 def _accept(core: Any, meas: Measurement) -> PushResult:
-    return _ACCEPTED              # the held rate was set before the prediction
+    return ACCEPTED               # the held rate was set before the prediction
 
 
 def _clockwise(rate_ccw: float, cfg: Mapping[str, Any]) -> float:

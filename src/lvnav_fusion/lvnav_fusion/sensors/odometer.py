@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from lvnav_fusion.estimator.records import Measurement, PushResult
+from lvnav_fusion.estimator.records import ACCEPTED, Measurement, PushResult
 from lvnav_fusion.estimator.state import State
 from lvnav_fusion.sensors.base import (
     Input,
@@ -52,7 +52,6 @@ COUNT_MODULUS = 2**32
 PULSE_RATE_WEIGHT = 0.1      # smoothing of the pulse rate used as N in Eq. 5.28
 NAME = 'odometer'
 _V, _A = int(State.V), int(State.A)         # plain ints index faster than the enum
-_ACCEPTED = PushResult(True)                # (immutable: one for every count)
 
 
 @dataclass(frozen=True)
@@ -185,7 +184,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
     count = float(meas.value[0])
     if aux.count is None:
         _rereference(core, count, meas.stamp)
-        return _ACCEPTED
+        return ACCEPTED
     delta = (count - aux.count) % COUNT_MODULUS           # a 2**32 wrap is legal
     interval = meas.stamp - aux.count_t
     if delta > COUNT_MODULUS // 2:
@@ -195,7 +194,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
         _rereference(core, count, meas.stamp)
         return PushResult(False, 'implausible')
     if aux.initialized and interval < float(model.period_s) - 1e-6:
-        return _ACCEPTED                      # differenced over the filter period T
+        return ACCEPTED                      # differenced over the filter period T
     aux.count, aux.count_t = count, meas.stamp
     aux.speed = delta * p.scale_m / interval
     # The N of the bias terms of Eq. 5.28 (S_b N + K_Sb V N): the counted N carries this
@@ -208,7 +207,7 @@ def _on_count(core: Any, meas: Measurement) -> PushResult:
     aux.pulse_rate = rate if aux.pulse_rate is None else (
         aux.pulse_rate + PULSE_RATE_WEIGHT * (rate - aux.pulse_rate))
     if not aux.initialized or 'odo_sf_bias' not in model.index:
-        return _ACCEPTED
+        return ACCEPTED
     distance = delta * p.scale_m
     rec = core.ekf.update(NAME, np.array((distance,)), meas.cov, stamp=meas.stamp,
                           consider=core.consider_states(meas.stamp),
