@@ -87,15 +87,12 @@ def _head(problem: SensitivityProblem) -> bytes:
 _RESULT_ARRAYS = ('times', 'contributions', 'total', 'deterministic', 'filter_mean_square')
 
 
-def _frozen(result: BudgetResult, problem: SensitivityProblem) -> BudgetResult:
+def _frozen(result: BudgetResult) -> BudgetResult:
     """``result`` with its arrays read-only: kept in the memo and handed out as it is
     (copying a 3000-step ``sa-on`` budget and its filter pass cost ~7 ms a point, 7-10 %
     of it; a reader that wrote into a kept array would now get numpy's ValueError
-    instead of changing the next point's numbers). Its times are the problem's own
-    array (``np.asarray``), which may live on in a cache of the build: copied first (a
-    few kB), so that only arrays the result owns are made read-only."""
-    if np.shares_memory(result.times, np.asarray(problem.times)):
-        result.times = result.times.copy()
+    instead of changing the next point's numbers). ``run`` makes every one of them, its
+    times too (a copy of the problem's, which a build may keep)."""
     for name in _RESULT_ARRAYS:
         getattr(result, name).flags.writeable = False
     return result
@@ -229,7 +226,7 @@ class PointReuse:
             self.counts['prefix_hits' if longer else 'runs'] += 1
         if longer is not None:
             return _prefix(longer.result, K)
-        result = _frozen(run(problem, filter_pass=self._filter_pass), problem)
+        result = _frozen(run(problem, filter_pass=self._filter_pass))
         kept = _Stored(head, sequence, times, result)   # the caller's, read-only (_frozen)
         with self._lock:
             self._results.insert(0, kept)

@@ -103,7 +103,7 @@ def run(problem: SensitivityProblem, filter_pass: Any = None) -> BudgetResult:
     contrib, total = _propagate(problem, steps, KK, n, m, s)
     det, moved = _mean_error(problem, steps, KK, n, m, s)
     return BudgetResult(
-        times=np.asarray(problem.times, dtype=float),
+        times=np.array(problem.times, dtype=float),    # its own (not the problem's array)
         output_names=list(problem.output_names),
         sources=list(problem.sources),
         contributions=contrib,
