@@ -102,10 +102,12 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
     def got(msg) -> None:
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if t in sent:
-            dt = time.monotonic() - sent.pop(t)
-            (lat_fix if (t - 10**9) % 10**9 == 0 else lat).append(dt)
-            if (t - 10**9) % 10**9:
-                (lat_odo if (t - 10**9) % 10**8 == 0 else lat_plain).append(dt)
+            dt, since = time.monotonic() - sent.pop(t), t - 10**9   # (stamps from 1 s)
+            if since % 10**9 == 0:
+                lat_fix.append(dt)
+            else:
+                lat.append(dt)
+                (lat_odo if since % 10**8 == 0 else lat_plain).append(dt)
 
     def got_tf(msg) -> None:
         for tr in msg.transforms:
@@ -229,7 +231,7 @@ def _rounds() -> tuple[dict | None, dict | None, list[float]]:
     runs = [(_node_latency(relay=True), _node_latency()) for _ in range(ROUNDS)]
     paired = [(f, n) for f, n in runs if f is not None and n is not None]
     if not paired:
-        return runs[0]
+        return (*runs[0], [])
     ratios = [n['p99'] / f['p99'] for f, n in paired]
     middle = sorted(range(len(paired)), key=ratios.__getitem__)[len(paired) // 2]
     return (*paired[middle], ratios)
@@ -238,8 +240,7 @@ def _rounds() -> tuple[dict | None, dict | None, list[float]]:
 def run() -> dict[str, dict]:
     """The latency benchmarks (see the module docstring)."""
     out: dict[str, dict] = {}
-    floor, lat, *rest = _rounds()
-    ratios = rest[0] if rest else []
+    floor, lat, ratios = _rounds()
     tf_off = _node_latency(node_args=('-p', 'publish_tf:=false'))
     rounds = (f'; the round of the median ratio of {len(ratios)} (relay, node) rounds: '
               + ', '.join(f'{r:.2f}x' for r in ratios)) if ratios else ''

@@ -229,10 +229,10 @@ def _gm_rounds(gm) -> tuple[list[dict[str, Any]], float]:
         two = _sweep_on(gm, 2)
         startups.append(two['startup_s'])
         rounds.append({'loop': loop, 'cpu_point': cpu_point, 'one': one, 'two': two,
-                           'vs_loop': one['points_per_s'] / loop,
-                           'scaling': two['points_per_s'] / one['points_per_s'],
-                           'share_one': 1.0 - one['point_cpu_s'] / one['cpu_s'],
-                           'share_two': 1.0 - two['point_cpu_s'] / two['cpu_s']})
+                       'vs_loop': one['points_per_s'] / loop,
+                       'scaling': two['points_per_s'] / one['points_per_s'],
+                       'share_one': 1.0 - one['point_cpu_s'] / one['cpu_s'],
+                       'share_two': 1.0 - two['point_cpu_s'] / two['cpu_s']})
     return rounds, _median(startups)
 
 
