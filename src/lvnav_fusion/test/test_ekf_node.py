@@ -211,6 +211,11 @@ def test_estimates_follow_every_gyro_sample_from_the_first_fix_on(ros_context, t
         node.destroy_node()
 
 
+#: What the end-to-end drive waits for (ekf_node's inputs in that drive, the probe's truth).
+WATCHED = ("['/lvnav/gyro/volts', '/lvnav/odometer/pulses', '/lvnav/gps/fix', "
+           "'/lvnav/truth/odometry']")
+
+
 @pytest.mark.slow
 def test_sim_node_and_ekf_node_estimates_stay_within_three_sigma_of_the_truth(
         ros_context, tmp_path):
@@ -232,8 +237,12 @@ def test_sim_node_and_ekf_node_estimates_stay_within_three_sigma_of_the_truth(
     try:
         assert wait_until(lambda: node.count_publishers('/lvnav/fusion/odometry') >= 1,
                           30.0, spin=spin), (tmp_path / 'ekf.log').read_text(errors='replace')
+        # the drive starts once ekf_node's inputs and the probe's truth are matched: a
+        # second of discovery under load is 20 s of this drive (test_ekf_node_tf, stop 22)
         sim = launch('lvnav_sim', 'sim_node', log_path=tmp_path / 'sim.log',
-                     ros_args=[*common, '-p', 'run.real_time_factor:=20.0'])
+                     ros_args=[*common, '-p', 'run.real_time_factor:=20.0',
+                               '-p', 'wait_for_subscribers:=1',
+                               '-p', f'wait_for_topics:={WATCHED}'])
         done = wait_until(lambda: sim.poll() is not None, 120.0, spin=spin)
         for _ in range(40):
             spin()
