@@ -381,3 +381,16 @@ def test_the_output_reuses_a_journalled_rows_text_only_while_the_row_is_unchange
     report = {'format': 1, 'rows': rows}
     assert report_json(report, texts) == report_json(report)
     assert [r['index'] for r in json.loads(report_json(report, texts))['rows']] == [5, 1, 2, 3]
+
+
+def test_a_rows_journal_line_is_json_dumps_text():
+    """The journal's encoder (no check for circular references) writes what
+    ``json.dumps`` writes, NaN and infinities included (as ``read_existing`` reads them)."""
+    from lvnav_fusion.sweep.output import row_json
+
+    row = {'id': 'a', 'index': 3, 'point': {'tau_r': 0.5, 'r_r': 1e-300},
+           'budget': [{'states': {'x': {'rms': float('nan'), 'mean_square': float('inf'),
+                                        'contributions': {'Q': {'fraction': -0.0}}}}}],
+           'error': None, 'status': 'ok', 'host': 'tcp://127.0.0.1:1', 'note': 'é',
+           'top_groups': [['Q', 0.82], ['R', 0.17]], 'ok': True}
+    assert row_json(row) == json.dumps(row)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import sys
 import time
@@ -22,6 +21,7 @@ from lvnav_fusion.sweep.output import (
     open_journal,
     read_existing,
     report_json,
+    row_json,
     to_csv,
 )
 from lvnav_fusion.sweep.pareto import summarize
@@ -106,7 +106,7 @@ def _collect(spec: SweepSpec, farm: _Farm, done: dict[str, dict[str, Any]], jour
             lines = []
             for row in rows:
                 row['cost'] = point_cost(spec, row['point'])
-                text = json.dumps(row)
+                text = row_json(row)
                 lines.append(text + '\n')
                 encoded[row['id']] = (text, row['index'], row['cost'])
                 done[row['id']] = row

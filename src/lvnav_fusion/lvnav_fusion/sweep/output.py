@@ -12,8 +12,13 @@ from typing import Any
 
 from lvnav_fusion.sweep.spec import SweepError, SweepSpec, _plain
 
-__all__ = ['journal_path', 'open_journal', 'read_existing', 'report_json', 'to_csv',
-           'write_parquet']
+__all__ = ['journal_path', 'open_journal', 'read_existing', 'report_json', 'row_json',
+           'to_csv', 'write_parquet']
+
+#: One row as a line of JSON: ``json.dumps``'s text (the same C encoder and options)
+#: without its check for circular references (a row is plain data from the workers;
+#: 46 instead of 55 us a gm-example row).
+row_json = json.JSONEncoder(check_circular=False).encode
 
 
 def report_json(report: Mapping[str, Any],
@@ -21,7 +26,7 @@ def report_json(report: Mapping[str, Any],
     """The sweep's JSON text: its fields indented, each row on one line (JSON's C encoder
     writes a row; the indenting encoder is pure Python, 0.3 ms a gm-example row).
 
-    ``texts``: per row, its ``json.dumps`` text already made (the journal's line), or
+    ``texts``: per row, its :func:`row_json` text already made (the journal's line), or
     None to encode it here.
     """
     head = {k: v for k, v in report.items() if k != 'rows'}
@@ -31,7 +36,7 @@ def report_json(report: Mapping[str, Any],
         return text + '\n'
     assert text.endswith('"rows": []\n}')
     texts = texts if texts is not None else [None] * len(rows)
-    body = ',\n'.join('  ' + (t if t is not None else json.dumps(row))
+    body = ',\n'.join('  ' + (t if t is not None else row_json(row))
                        for row, t in zip(rows, texts, strict=True))
     return text[:-len('[]\n}')] + '[\n' + body + '\n ]\n}\n'
 
