@@ -37,6 +37,7 @@ from __future__ import annotations
 import gc
 import os
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -47,6 +48,53 @@ SKIPPED: list[str] = []
 #: runs, relay's too (a start-up stall of 0.3 s makes 15 late samples, the p99 itself).
 SETTLE_S = 1.0
 LOG_PATH = None   # set to a Path to keep ekf_node's log
+
+
+def input_topics() -> dict[str, tuple[str, type]]:
+    """The probe's inputs: name -> (topic, message class), ekf_node's default topics."""
+    from geometry_msgs.msg import Vector3Stamped
+    from sensor_msgs.msg import Imu, JointState, NavSatFix
+
+    return {'compass': ('/lvnav/compass/heading', Imu), 'gps': ('/lvnav/gps/fix', NavSatFix),
+            'odo': ('/lvnav/odometer/pulses', JointState),
+            'gyro': ('/lvnav/gyro/volts', Vector3Stamped)}
+
+
+def stamp_messages(k: int) -> Iterator[tuple[str, object]]:
+    """The probe's messages of sample ``k`` (stamped 1 s + 20 ms k), each made when the
+    one before it is published (a generator: the probe publishes each as it comes, so
+    ekf_node starts on the compass heading while the probe makes the fix), the gyro
+    sample last: a compass heading and a GPS fix every 50th (1 Hz), an odometer count
+    every 5th (10 Hz), gyro volts every one (50 Hz); a drive North at 10 m/s."""
+    from geometry_msgs.msg import Vector3Stamped
+    from sensor_msgs.msg import Imu, JointState, NavSatFix
+
+    from lvnav_sim.frames import geodetic_from_enu
+
+    sec, nsec = divmod(10**9 + k * 20_000_000, 10**9)
+    if k % 50 == 0:
+        c = Imu()
+        c.header.stamp.sec, c.header.stamp.nanosec = sec, nsec
+        c.orientation.w = np.cos(np.pi / 4)
+        c.orientation.z = np.sin(np.pi / 4)     # yaw pi/2: heading North
+        c.orientation_covariance = [1e6, 0, 0, 0, 1e6, 0, 0, 0, 0.01]
+        c.angular_velocity_covariance[0] = -1.0
+        yield 'compass', c
+        f = NavSatFix()
+        f.header.stamp.sec, f.header.stamp.nanosec = sec, nsec
+        la, lo, _ = geodetic_from_enu(0.0, 10.0 * k * 0.02, 0.0, 37.4275, -122.1697, 30.0)
+        f.latitude, f.longitude, f.altitude = float(la), float(lo), 30.0
+        f.status.status = 0                     # STATUS_FIX (the default is UNKNOWN)
+        yield 'gps', f
+    if k % 5 == 0:
+        o = JointState()
+        o.header.stamp.sec, o.header.stamp.nanosec = sec, nsec
+        o.name, o.position = ['odometer'], [float(k)]   # 10 m/s, 0.2 m/pulse
+        yield 'odo', o
+    g = Vector3Stamped()
+    g.header.stamp.sec, g.header.stamp.nanosec = sec, nsec
+    g.vector.z = 2.5
+    yield 'gyro', g
 
 
 def _relay_process():
@@ -65,15 +113,12 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
     try:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import Vector3Stamped
         from nav_msgs.msg import Odometry
         from rclpy.experimental import EventsExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import Imu, JointState, NavSatFix
         from tf2_msgs.msg import TFMessage
 
-        from lvnav_sim.frames import geodetic_from_enu
         from lvnav_sim.testing import launch, require_loopback_env, stop, wait_until
         require_loopback_env()
     except Exception as exc:
@@ -85,11 +130,8 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
     ex = EventsExecutor(context=ctx)
     ex.add_node(node)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    pubs = {
-        'gyro': node.create_publisher(Vector3Stamped, '/lvnav/gyro/volts', qos),
-        'odo': node.create_publisher(JointState, '/lvnav/odometer/pulses', qos),
-        'gps': node.create_publisher(NavSatFix, '/lvnav/gps/fix', qos),
-        'compass': node.create_publisher(Imu, '/lvnav/compass/heading', qos)}
+    pubs = {name: node.create_publisher(msg_class, topic, qos)
+            for name, (topic, msg_class) in input_topics().items()}
     sent: dict[int, float] = {}
     sent_tf: dict[int, float] = {}
     lat: list[float] = []
@@ -145,33 +187,11 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
             target = start + k * 0.02
             while time.monotonic() < target:
                 spin()
-            t_ns = 10**9 + k * 20_000_000
-            sec, nsec = divmod(t_ns, 10**9)
-            if k % 50 == 0:
-                c = Imu()
-                c.header.stamp.sec, c.header.stamp.nanosec = sec, nsec
-                c.orientation.w = np.cos(np.pi / 4)
-                c.orientation.z = np.sin(np.pi / 4)     # yaw pi/2: heading North
-                c.orientation_covariance = [1e6, 0, 0, 0, 1e6, 0, 0, 0, 0.01]
-                c.angular_velocity_covariance[0] = -1.0
-                pubs['compass'].publish(c)
-                f = NavSatFix()
-                f.header.stamp.sec, f.header.stamp.nanosec = sec, nsec
-                la, lo, _ = geodetic_from_enu(0.0, 10.0 * k * 0.02, 0.0, 37.4275, -122.1697,
-                                              30.0)
-                f.latitude, f.longitude, f.altitude = float(la), float(lo), 30.0
-                f.status.status = 0                     # STATUS_FIX (the default is UNKNOWN)
-                pubs['gps'].publish(f)
-            if k % 5 == 0:
-                o = JointState()
-                o.header.stamp.sec, o.header.stamp.nanosec = sec, nsec
-                o.name, o.position = ['odometer'], [float(k)]   # 10 m/s, 0.2 m/pulse
-                pubs['odo'].publish(o)
-            g = Vector3Stamped()
-            g.header.stamp.sec, g.header.stamp.nanosec = sec, nsec
-            g.vector.z = 2.5
-            sent[t_ns] = sent_tf[t_ns] = time.monotonic()
-            pubs['gyro'].publish(g)
+            for name, msg in stamp_messages(k):
+                if name == 'gyro':      # (the last: latency from its publish)
+                    t_ns = 10**9 + k * 20_000_000
+                    sent[t_ns] = sent_tf[t_ns] = time.monotonic()
+                pubs[name].publish(msg)
             k += 1
         end = time.monotonic() + 1.5      # the 1 Hz diagnostics after the last input
         while time.monotonic() < end:
