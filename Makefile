@@ -41,9 +41,12 @@ $(IFACE_STAMP): $(VENV_STAMP) tools/build_ifaces.sh $(IFACE_SRC)
 $(BUILD_STAMP): $(VENV_STAMP) $(IFACE_STAMP) $(PKG_META) $(PKG_DATA)
 	$(ENV) cd ros_ws && colcon --log-base log build --symlink-install \
 	    --event-handlers console_cohesion- summary+ 
-	# numba's disk cache of the EKF's and the budget's kernels (docs/fusion.md, docs/budget.md)
+	# numba's disk cache of the EKF's, the node's outputs' and the budget's kernels
+	# (docs/fusion.md, docs/budget.md)
 	$(ENV) $(VENV)/bin/python -c "from lvnav_fusion.estimator import ekf_kernels; \
-	    from lvnav_fusion.analysis.sensitivity import kernels; ekf_kernels.warm(); kernels.warm()"
+	    from lvnav_fusion.ros import odometry_values; \
+	    from lvnav_fusion.analysis.sensitivity import kernels; ekf_kernels.warm(); \
+	    odometry_values.warm(); kernels.warm()"
 	printf '#!/usr/bin/env bash\n# lvnav command (written by make): the ROS environment, then the CLI.\nsource "%s/tools/ros_env.sh"\nexec "%s/$(VENV)/bin/python" -m lvnav_sim.cli "$$@"\n' \
 	    "$(CURDIR)" "$(CURDIR)" > $(VENV)/bin/lvnav
 	chmod +x $(VENV)/bin/lvnav

@@ -8,6 +8,7 @@ from lvnav_fusion.errors import InputRejectedError
 from lvnav_fusion.estimator.fusion import FusionCore
 from lvnav_fusion.ros.adapters import (
     deserialize,
+    finite_estimate,
     odometry_cdr,
     odometry_message,
     sensor_error_values,
@@ -34,6 +35,32 @@ def _estimate(preset='sa-on'):
 def test_direct_odometry_encoding_equals_rosbags_serialization():
     est = _estimate()
     assert odometry_cdr(est) == serialize(odometry_message(est))
+
+
+@pytest.mark.parametrize('theta', [0.0, np.pi / 2, -np.pi / 2, np.pi, -np.pi, 3.0 * np.pi,
+                                   np.nextafter(np.pi, 0.0), np.nextafter(-np.pi, 0.0),
+                                   -7.25, 1e-17, 123.456])
+def test_compiled_odometry_fields_equal_the_python_floats_bit_for_bit(theta):
+    """The compiled fields (``ros.odometry_values``) are rosbags' bytes of the message
+    built from Python floats, headings at the wrap's ends included."""
+    est = _estimate()
+    est.x[est.names.index('theta')] = theta
+    assert odometry_cdr(est, 42, 'odom', 'base_footprint') == serialize(
+        odometry_message(est, 42, 'odom', 'base_footprint'))
+
+
+@pytest.mark.parametrize('where', ['x', 'P'])
+@pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
+def test_an_estimate_with_a_value_not_finite_anywhere_is_not_finite(where, bad):
+    """``finite_estimate`` looks at every entry, not only those the odometry carries."""
+    est = _estimate()
+    assert finite_estimate(est)
+    i = est.names.index('gps_lambda_x')        # (an entry the odometry does not carry)
+    if where == 'x':
+        est.x[i] = bad
+    else:
+        est.P[i, 0] = bad
+    assert odometry_cdr(est) is not None and not finite_estimate(est)
 
 
 @pytest.mark.parametrize('where', ['x', 'P'])

@@ -34,6 +34,7 @@ import numpy as np
 
 from lvnav_fusion.estimator.records import Estimate
 from lvnav_fusion.estimator.state import State
+from lvnav_fusion.ros import odometry_values
 from lvnav_fusion.ros.cdr import Status, diagnostic_array_cdr
 from lvnav_fusion.ros.cdr_read import (
     _store,
@@ -41,6 +42,7 @@ from lvnav_fusion.ros.cdr_read import (
     decode,
 )
 from lvnav_fusion.ros.inputs import MAP_FRAME, input_topics, stamp_ns, to_measurement
+from lvnav_fusion.ros.odometry_values import NOT_ESTIMATED, all_finite, odometry_fields
 from lvnav_sim.frames import quaternion_from_heading
 
 __all__ = [
@@ -84,11 +86,12 @@ def deserialize(data: bytes, msgtype: str) -> Any:
 
 
 def warm_up(msgtypes: Iterable[str]) -> None:
-    """Build the type store and the CDR code of ``msgtypes`` and of the outputs now (about
-    0.2 s), not inside the first message's callback."""
+    """Build the type store and the CDR code of ``msgtypes`` and of the outputs, and load
+    the odometry's kernels, now (about 0.2 s), not inside the first message's callback."""
     store = _store()
     for msgtype in (*msgtypes, 'nav_msgs/msg/Odometry', 'diagnostic_msgs/msg/DiagnosticArray'):
         store.get_msgdef(msgtype)
+    odometry_values.warm()             # the odometry's compiled kernels (disk cache)
 
 
 # --- outputs ---------------------------------------------------------------------------------
@@ -131,12 +134,12 @@ def _odometry_values(est: Estimate) -> tuple[np.ndarray, np.ndarray, tuple, floa
     pose_cov[0, 5] = pose_cov[5, 0] = -P[ix, ith]     # d yaw = -d theta
     pose_cov[1, 5] = pose_cov[5, 1] = -P[iy, ith]
     pose_cov[5, 5] = P[ith, ith]
-    pose_cov[2, 2] = pose_cov[3, 3] = pose_cov[4, 4] = 1.0e6   # not estimated
+    pose_cov[2, 2] = pose_cov[3, 3] = pose_cov[4, 4] = NOT_ESTIMATED
     twist_cov = np.zeros((6, 6))
     twist_cov[0, 0] = P[iv, iv]
     twist_cov[5, 5] = P[ib, ib]
     for i in (1, 2, 3, 4):
-        twist_cov[i, i] = 1.0e6
+        twist_cov[i, i] = NOT_ESTIMATED
     quat = quaternion_from_heading(float(est.x[ith]))
     rate = est.omega - float(est.x[ib])
     return pose_cov, twist_cov, quat, rate
@@ -155,9 +158,7 @@ def _odom_head(frame_id: str, child_frame_id: str) -> bytes:
     return head + b'\x00' * (-(len(head) - 4) % 8)
 
 
-_ODOM_VALUES = struct.Struct('<85d')
 _STAMP = struct.Struct('<iI')
-_BIG = 1.0e6          # the variance of what the planar filter does not estimate
 
 
 @lru_cache(maxsize=8)
@@ -168,38 +169,25 @@ def _odometry_indices(names: tuple[str, ...]) -> tuple[int, ...]:
 def finite_estimate(est: Estimate) -> bool:
     """No NaN or inf in the estimate's state or covariance (what ``ekf_node`` and ``lvnav
     fuse`` check before publishing or writing more than the odometry: a filter that is
-    not finite is reset)."""
-    return math.isfinite(float(est.x.sum()) + float(est.P.sum()))
+    not finite is reset; compiled, :func:`~lvnav_fusion.ros.odometry_values.all_finite`)."""
+    return all_finite(est.x, est.P)
 
 
 def odometry_cdr(est: Estimate, t_ns: int | None = None, frame_id: str = MAP_FRAME,
                  child_frame_id: str = 'base_link') -> bytes | None:
-    """CDR bytes of :func:`odometry_message` (what the node publishes), encoded directly
-    from plain floats, the values of :func:`_odometry_values` (~5 us instead of ~100
-    through message objects); None when a value it carries is not finite (NaN, inf: the
-    node then resets the filter instead of publishing it)."""
+    """CDR bytes of :func:`odometry_message` (what the node publishes), encoded directly:
+    the cached head of the frames, the stamp, and the 85 float64 of :func:`_odometry_values`
+    computed by one compiled call
+    (:func:`~lvnav_fusion.ros.odometry_values.odometry_fields`); None when a value it
+    carries is not finite (NaN, inf: the node then resets the filter instead of
+    publishing it)."""
     t_ns = round(est.stamp * 1e9) if t_ns is None else t_ns
-    ix, iy, iv, ith, ib = _odometry_indices(est.names)
-    x, P = est.x, est.P
-    px, py, v, theta = x.item(ix), x.item(iy), x.item(iv), x.item(ith)
-    pxx, pxy, pyx, pyy = P.item(ix, ix), P.item(ix, iy), P.item(iy, ix), P.item(iy, iy)
-    pxt, pyt, ptt = -P.item(ix, ith), -P.item(iy, ith), P.item(ith, ith)   # d yaw = -d theta
-    pvv, pbb = P.item(iv, iv), P.item(ib, ib)
-    rate = est.omega - x.item(ib)
-    if not math.isfinite(px + py + v + theta + rate + pxx + pxy + pyx + pyy + pxt + pyt
-                         + ptt + pvv + pbb):     # (inf - inf is NaN: caught too)
+    fields = odometry_fields(est.x, est.P, est.omega, *_odometry_indices(est.names))
+    if not fields.size:
         return None
-    qx, qy, qz, qw = quaternion_from_heading(theta)
-    z, big = 0.0, _BIG
     head = bytearray(_odom_head(frame_id, child_frame_id))
     _STAMP.pack_into(head, 4, *divmod(int(t_ns), 1_000_000_000))
-    return bytes(head) + _ODOM_VALUES.pack(
-        px, py, z, qx, qy, qz, qw,
-        pxx, pxy, z, z, z, pxt,  pyx, pyy, z, z, z, pyt,  z, z, big, z, z, z,
-        z, z, z, big, z, z,  z, z, z, z, big, z,  pxt, pyt, z, z, z, ptt,
-        v, z, z, z, z, -rate,
-        pvv, z, z, z, z, z,  z, big, z, z, z, z,  z, z, big, z, z, z,
-        z, z, z, big, z, z,  z, z, z, z, big, z,  z, z, z, z, z, pbb)
+    return bytes(head) + fields.tobytes()
 
 
 _ERROR_KEYS = {
