@@ -28,7 +28,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from lvnav_fusion.estimator.ekf_kernels import _compiled
+from lvnav_fusion.estimator.ekf_kernels import compiled
 from lvnav_sim.processes import (
     ErrorProcess,
     FirstOrderGaussMarkov,
@@ -86,7 +86,7 @@ def _exp_sum_tables(*rows: tuple[tuple[Fraction | int, int, int], ...]
     return written, np.array(coeffs), series
 
 
-@_compiled
+@compiled
 def _power(x: float, p: int) -> float:
     """``x^p`` as ``p`` products (cheaper than ``pow``, the same compiled and interpreted)."""
     out = 1.0
@@ -95,7 +95,7 @@ def _power(x: float, p: int) -> float:
     return out
 
 
-@_compiled
+@compiled
 def _exp_sums(x: float, written: np.ndarray, coeffs: np.ndarray, series: np.ndarray,
               out: np.ndarray) -> None:
     """``out[i]`` = sum ``i`` of :func:`_exp_sum_tables`' at ``x``: as written for ``x >=
@@ -161,7 +161,7 @@ KINEMATIC_ENTRIES: tuple[tuple[int, int, int], ...] = (
 )
 
 
-@_compiled
+@compiled
 def kinematic_values(dt: float, tau: float, sqrt_qa: float, sqrt_qb: float, g: float,
                      v: np.ndarray) -> None:
     """``v[:32]`` = the non-zero entries of the local kinematic block over ``dt`` s, in the
@@ -266,7 +266,7 @@ def leaf_row(proc: ErrorProcess) -> tuple[float, float, float, float]:
     return OTHER, 0.0, 0.0, float(proc.n_states)
 
 
-@_compiled
+@compiled
 def leaf_values(dt: float, leaves: np.ndarray, v: np.ndarray, o: int) -> int:
     """``(Phi, Q)`` over ``dt`` of each process of ``leaves`` ((L, 4) :func:`leaf_row`
     rows), row-major one after the other into ``v`` from ``o`` (``2 m^2`` values a
@@ -296,7 +296,7 @@ def leaf_values(dt: float, leaves: np.ndarray, v: np.ndarray, o: int) -> int:
     return o
 
 
-@_compiled
+@compiled
 def step_values(dt: float, kin: np.ndarray, leaves: np.ndarray) -> np.ndarray:
     """Every closed-form entry of a layout over ``dt``: :func:`kinematic_values` (``kin =
     (tau_a, sqrt_qa, sqrt_qb, gyro_psd)``, the rate's variance ``gyro_psd / dt``), then
@@ -310,7 +310,7 @@ def step_values(dt: float, kin: np.ndarray, leaves: np.ndarray) -> np.ndarray:
     return v
 
 
-@_compiled
+@compiled
 def scatter(v: np.ndarray, moves: np.ndarray, out: np.ndarray) -> None:
     """``out[t] += sign * v[e]`` for each row ``(t, e, sign)`` of ``moves`` in order, from
     ``out[t] = 0`` (``TransitionBasis``' rotation of the entries; ``out`` zero elsewhere
@@ -321,7 +321,7 @@ def scatter(v: np.ndarray, moves: np.ndarray, out: np.ndarray) -> None:
         out[moves[r, 0]] += moves[r, 2] * v[moves[r, 1]]
 
 
-@_compiled
+@compiled
 def rotated_bases(dt: float, kin: np.ndarray, leaves: np.ndarray, moves: np.ndarray,
                   out: np.ndarray) -> None:
     """:func:`scatter` of :func:`step_values` into ``out``: a new step's bases in one

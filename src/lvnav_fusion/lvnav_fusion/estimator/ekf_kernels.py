@@ -36,8 +36,8 @@ import numpy as np
 
 from lvnav_fusion.estimator.state import State
 
-__all__ = ['FUSED', 'GATED', 'NUMERICAL', 'SIZE', 'covariance_step', 'gated_update',
-           'nis_and_inverse', 'propagate_mean', 'transition_weights']
+__all__ = ['FUSED', 'GATED', 'NUMERICAL', 'SIZE', 'compiled', 'covariance_step', 'gated_update',
+           'nis_and_inverse', 'propagate_mean', 'transition_weights', 'wrap']
 
 # Literals, not State lookups: a compiled kernel freezes its globals, and its disk cache
 # is invalidated by this file only (checked against State at import).
@@ -50,7 +50,7 @@ FUSED, GATED, NUMERICAL, SIZE = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
 
 
-def _compiled(fn):
+def compiled(fn):
     """``numba.njit(cache=True)``; without a writable cache location (numba finds none at
     decoration) compiled in each process instead."""
     try:
@@ -59,14 +59,14 @@ def _compiled(fn):
         return numba.njit(fn)
 
 
-@_compiled
-def _wrap(angle: float) -> float:
+@compiled
+def wrap(angle: float) -> float:
     """``lvnav_sim.frames.wrap_angle`` of a float: ``(a + pi) mod 2 pi - pi`` (Python's
     modulo, the result's sign the divisor's)."""
     return (angle + math.pi) % _TWO_PI - math.pi
 
 
-@_compiled
+@compiled
 def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
                    ops: np.ndarray, out: np.ndarray) -> None:
     """``out`` = the state after ``dt`` s with the gyro rate ``omega_meas`` held (Eq.
@@ -91,7 +91,7 @@ def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
         chord = dist * (1.0 - half * half / 6.0)
     out[_PX] = x[_PX] + chord * math.sin(th + half)
     out[_PY] = x[_PY] + chord * math.cos(th + half)
-    out[_THETA] = _wrap(th + 2.0 * half)
+    out[_THETA] = wrap(th + 2.0 * half)
     for r in range(ops.shape[0]):
         i, par = int(ops[r, 1]), ops[r, 2]
         if ops[r, 0] == 1.0:                     # first-order Gauss-Markov
@@ -103,7 +103,7 @@ def propagate_mean(x: np.ndarray, omega_meas: float, dt: float, tau_a: float,
             out[i + 1] = e * (-par * par * dt * lam + (1.0 - par * dt) * xi)
 
 
-@_compiled
+@compiled
 def transition_weights(V: float, th_mid: float) -> np.ndarray:
     """The coefficients of ``FilterModel._rotation_basis`` at the mean speed ``V`` and the
     mid-step heading ``th_mid``: ``w = (1, s, c, s^2, s c, c^2)`` then ``V w``, ``V^2 w``
@@ -118,7 +118,7 @@ def transition_weights(V: float, th_mid: float) -> np.ndarray:
     return w
 
 
-@_compiled
+@compiled
 def covariance_step(P: np.ndarray, V: float, th_mid: float, bases: np.ndarray,
                     nonzeros: np.ndarray, noise: float, out: np.ndarray) -> None:
     """``out = Phi P Phi^T + Q`` over one interval (Eq. 2.10), symmetric (one triangle
@@ -169,7 +169,7 @@ def covariance_step(P: np.ndarray, V: float, th_mid: float, bases: np.ndarray,
             out[i, j] = out[j, i] = s + 0.5 * (Q[i, j] + Q[j, i])
 
 
-@_compiled
+@compiled
 def nis_and_inverse(y: np.ndarray, S: np.ndarray) -> tuple[float, np.ndarray]:
     """``(y^T S^-1 y, S^-1)``, the normalized innovation squared of the gate (Section
     3.3.2; ``innovation.nis`` is this); ``(inf, -)`` when ``S`` (m, m) is not positive
@@ -225,7 +225,7 @@ def nis_and_inverse(y: np.ndarray, S: np.ndarray) -> tuple[float, np.ndarray]:
     return value, Si
 
 
-@_compiled
+@compiled
 def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
                  z: np.ndarray, h: np.ndarray, angular: bool, threshold: float,
                  consider: np.ndarray, ysk: np.ndarray, xp: np.ndarray) -> tuple[int, float]:
@@ -287,11 +287,11 @@ def gated_update(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
         for j in range(n):
             if not math.isfinite(P_new[i, j]):
                 return NUMERICAL, value
-    x_new[_THETA] = _wrap(x_new[_THETA])
+    x_new[_THETA] = wrap(x_new[_THETA])
     return FUSED, value
 
 
-@_compiled
+@compiled
 def _residual(x: np.ndarray, H: np.ndarray, z: np.ndarray, h: np.ndarray, angular: bool,
               y: np.ndarray) -> None:
     """``y = z - h`` (an empty ``h``: ``H x``), wrapped into [-pi, pi) if ``angular``."""
@@ -305,10 +305,10 @@ def _residual(x: np.ndarray, H: np.ndarray, z: np.ndarray, h: np.ndarray, angula
         else:
             y[r] = z[r] - h[r]
         if angular:
-            y[r] = _wrap(y[r])
+            y[r] = wrap(y[r])
 
 
-@_compiled
+@compiled
 def _times(A: np.ndarray, M: np.ndarray) -> np.ndarray:
     """``A M``, skipping ``A``'s zeros (``Phi``, ``H``: sparse)."""
     out = np.zeros((A.shape[0], M.shape[1]))
@@ -321,7 +321,7 @@ def _times(A: np.ndarray, M: np.ndarray) -> np.ndarray:
     return out
 
 
-@_compiled
+@compiled
 def _times_HT(M: np.ndarray, H: np.ndarray) -> np.ndarray:
     """``M H^T`` (n, m), skipping ``H``'s zeros."""
     n, m = M.shape[0], H.shape[0]
@@ -335,7 +335,7 @@ def _times_HT(M: np.ndarray, H: np.ndarray) -> np.ndarray:
     return out
 
 
-@_compiled
+@compiled
 def _joseph(P: np.ndarray, H: np.ndarray, R: np.ndarray, K: np.ndarray,
             out: np.ndarray) -> None:
     """``out = (I - K H) P (I - K H)^T + K R K^T`` (Eq. 2.29's form of Eq. 2.7), one

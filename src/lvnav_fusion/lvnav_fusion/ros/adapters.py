@@ -176,9 +176,9 @@ def finite_estimate(est: Estimate) -> bool:
 def odometry_cdr(est: Estimate, t_ns: int | None = None, frame_id: str = MAP_FRAME,
                  child_frame_id: str = 'base_link') -> bytes | None:
     """CDR bytes of :func:`odometry_message` (what the node publishes), encoded directly:
-    the cached head of the frames, the stamp, and the 85 float64 of :func:`_odometry_values`
-    computed by one compiled call
-    (:func:`~lvnav_fusion.ros.odometry_values.odometry_fields`); None when a value it
+    the cached head of the frames, the stamp, and the 85 float64 the message carries
+    (:func:`_odometry_values`' numbers, computed by one compiled call,
+    :func:`~lvnav_fusion.ros.odometry_values.odometry_fields`); None when a value it
     carries is not finite (NaN, inf: the node then resets the filter instead of
     publishing it)."""
     t_ns = round(est.stamp * 1e9) if t_ns is None else t_ns

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from lvnav_fusion.estimator.ekf_kernels import _compiled, _wrap
+from lvnav_fusion.estimator.ekf_kernels import compiled, wrap
 
 __all__ = ['FIELDS', 'NOT_ESTIMATED', 'all_finite', 'odometry_fields', 'warm']
 
@@ -25,7 +25,7 @@ FIELDS = 85                     # float64 after Odometry's header and frame stri
 NOT_ESTIMATED = 1.0e6           # the variance of what the planar filter does not estimate
 
 
-@_compiled
+@compiled
 def odometry_fields(x: np.ndarray, P: np.ndarray, omega: float, ix: int, iy: int,
                     iv: int, ith: int, ib: int) -> np.ndarray:
     """The Odometry fields (85,) of state ``x``, covariance ``P`` and the
@@ -45,7 +45,7 @@ def odometry_fields(x: np.ndarray, P: np.ndarray, omega: float, ix: int, iy: int
                          + ptt + pvv + pbb):     # (inf - inf is NaN: caught too)
         return np.zeros(0)
     out = np.zeros(FIELDS)
-    half = 0.5 * _wrap(math.pi / 2.0 - theta)
+    half = 0.5 * wrap(math.pi / 2.0 - theta)
     out[0], out[1] = px, py
     out[5], out[6] = math.sin(half), math.cos(half)
     pose = 7                                   # the pose covariance, row by row
@@ -61,7 +61,7 @@ def odometry_fields(x: np.ndarray, P: np.ndarray, omega: float, ix: int, iy: int
     return out
 
 
-@_compiled
+@compiled
 def all_finite(x: np.ndarray, P: np.ndarray) -> bool:
     """Whether every entry of ``x`` (n,) and ``P`` (n, n) is finite."""
     for v in x:
