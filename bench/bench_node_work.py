@@ -90,9 +90,11 @@ def _work(stamps: list[list[tuple[str, bytes]]]) -> dict[str, dict[str, list[flo
         handlers = {sub.topic_name: sub.callback for sub in node.subs}
         out: dict[str, dict[str, list[float]]] = {
             phase: {kind: [] for kind in _KINDS} for phase in ('cold', 'warm')}
-        start = time.perf_counter()
+        start = 0.0
         for k, messages in enumerate(stamps):
             phase = 'cold' if WARM_UP <= k < WARM_UP + COLD else 'warm'
+            if k == WARM_UP:
+                start = time.perf_counter() + PERIOD_S      # the first cold stamp waits too
             if phase == 'cold':
                 time.sleep(max(0.0, start + (k - WARM_UP) * PERIOD_S - time.perf_counter()))
             t0 = time.perf_counter()
