@@ -42,7 +42,12 @@ from lvnav_fusion.ros.cdr_read import (
     decode,
 )
 from lvnav_fusion.ros.inputs import MAP_FRAME, input_topics, stamp_ns, to_measurement
-from lvnav_fusion.ros.odometry_values import NOT_ESTIMATED, all_finite, odometry_fields
+from lvnav_fusion.ros.odometry_values import (
+    FIELDS,
+    NOT_ESTIMATED,
+    all_finite,
+    odometry_fields,
+)
 from lvnav_sim.frames import quaternion_from_heading
 
 __all__ = [
@@ -182,8 +187,8 @@ def odometry_cdr(est: Estimate, t_ns: int | None = None, frame_id: str = MAP_FRA
     carries is not finite (NaN, inf: the node then resets the filter instead of
     publishing it)."""
     t_ns = round(est.stamp * 1e9) if t_ns is None else t_ns
-    fields = odometry_fields(est.x, est.P, est.omega, *_odometry_indices(est.names))
-    if not fields.size:
+    fields = np.empty(FIELDS)
+    if not odometry_fields(est.x, est.P, est.omega, *_odometry_indices(est.names), fields):
         return None
     head = bytearray(_odom_head(frame_id, child_frame_id))
     _STAMP.pack_into(head, 4, *divmod(int(t_ns), 1_000_000_000))

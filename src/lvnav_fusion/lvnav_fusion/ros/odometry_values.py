@@ -27,15 +27,15 @@ NOT_ESTIMATED = 1.0e6           # the variance of what the planar filter does no
 
 @compiled
 def odometry_fields(x: np.ndarray, P: np.ndarray, omega: float, ix: int, iy: int,
-                    iv: int, ith: int, ib: int) -> np.ndarray:
-    """The Odometry fields (85,) of state ``x``, covariance ``P`` and the
+                    iv: int, ith: int, ib: int, out: np.ndarray) -> bool:
+    """``out`` (85,) = the Odometry fields of state ``x``, covariance ``P`` and the
     measured heading rate ``omega`` (rad/s, clockwise +), the states at ``ix, iy, iv,
     ith, ib`` (``px, py, V, theta, gyro_bias``): position ``(px, py, 0)``; orientation
     yaw ``pi/2 - theta`` (REP-103); pose covariance of ``x, y`` and yaw (``d yaw = -d
     theta``), z, roll and pitch :data:`NOT_ESTIMATED`; twist ``linear.x = V``,
     ``angular.z = -(omega - gyro_bias)``, covariance of ``V`` and the bias, the rest not
-    estimated. An empty array when one of these values is not finite. (Made here: a
-    ``np.empty`` by the caller cost more than the kernel in ``ekf_node``.)"""
+    estimated. False (``out`` left as it was) when one of these values is not finite.
+    (``out`` is the caller's, as in ``ekf_kernels``: a returned array was not cheaper.)"""
     px, py, v, theta = x[ix], x[iy], x[iv], x[ith]
     pxx, pxy, pyx, pyy = P[ix, ix], P[ix, iy], P[iy, ix], P[iy, iy]
     pxt, pyt, ptt = -P[ix, ith], -P[iy, ith], P[ith, ith]
@@ -43,8 +43,8 @@ def odometry_fields(x: np.ndarray, P: np.ndarray, omega: float, ix: int, iy: int
     rate = omega - x[ib]
     if not math.isfinite(px + py + v + theta + rate + pxx + pxy + pyx + pyy + pxt + pyt
                          + ptt + pvv + pbb):     # (inf - inf is NaN: caught too)
-        return np.zeros(0)
-    out = np.zeros(FIELDS)
+        return False
+    out[:] = 0.0
     half = 0.5 * wrap(math.pi / 2.0 - theta)
     out[0], out[1] = px, py
     out[5], out[6] = math.sin(half), math.cos(half)
@@ -58,7 +58,7 @@ def odometry_fields(x: np.ndarray, P: np.ndarray, omega: float, ix: int, iy: int
     out[twist + 0] = pvv
     out[twist + 7] = out[twist + 14] = out[twist + 21] = out[twist + 28] = NOT_ESTIMATED
     out[twist + 35] = pbb
-    return out
+    return True
 
 
 @compiled
@@ -77,5 +77,5 @@ def all_finite(x: np.ndarray, P: np.ndarray) -> bool:
 def warm() -> None:
     """Compile (or load from the disk cache) both kernels for the filter's arrays."""
     x, P = np.zeros(6), np.eye(6)
-    odometry_fields(x, P, 0.0, 0, 1, 2, 4, 5)
+    odometry_fields(x, P, 0.0, 0, 1, 2, 4, 5, np.empty(FIELDS))
     all_finite(x, P)
