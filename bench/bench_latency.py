@@ -60,6 +60,13 @@ def input_topics() -> dict[str, tuple[str, type]]:
             'gyro': ('/lvnav/gyro/volts', Vector3Stamped)}
 
 
+def stamp_kind(k: int) -> str:
+    """What sample ``k`` carries besides its gyro volts: ``'fix'`` (a GPS fix, a compass
+    heading and an odometer count: every 50th, 1 Hz), ``'odometer'`` (a count: every
+    5th, 10 Hz) or ``'gyro_only'``."""
+    return 'fix' if k % 50 == 0 else 'odometer' if k % 5 == 0 else 'gyro_only'
+
+
 def stamp_messages(k: int) -> Iterator[tuple[str, object]]:
     """The probe's messages of sample ``k`` (stamped 1 s + 20 ms k), each made when the
     one before it is published (a generator: the probe publishes each as it comes, so
@@ -72,7 +79,8 @@ def stamp_messages(k: int) -> Iterator[tuple[str, object]]:
     from lvnav_sim.frames import geodetic_from_enu
 
     sec, nsec = divmod(10**9 + k * 20_000_000, 10**9)
-    if k % 50 == 0:
+    kind = stamp_kind(k)
+    if kind == 'fix':
         c = Imu()
         c.header.stamp.sec, c.header.stamp.nanosec = sec, nsec
         c.orientation.w = np.cos(np.pi / 4)
@@ -86,7 +94,7 @@ def stamp_messages(k: int) -> Iterator[tuple[str, object]]:
         f.latitude, f.longitude, f.altitude = float(la), float(lo), 30.0
         f.status.status = 0                     # STATUS_FIX (the default is UNKNOWN)
         yield 'gps', f
-    if k % 5 == 0:
+    if kind != 'gyro_only':
         o = JointState()
         o.header.stamp.sec, o.header.stamp.nanosec = sec, nsec
         o.name, o.position = ['odometer'], [float(k)]   # 10 m/s, 0.2 m/pulse
@@ -144,12 +152,13 @@ def _node_latency(duration_s: float = 20.0, relay: bool = False,
     def got(msg) -> None:
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if t in sent:
-            dt, since = time.monotonic() - sent.pop(t), t - 10**9   # (stamps from 1 s)
-            if since % 10**9 == 0:
+            dt = time.monotonic() - sent.pop(t)
+            kind = stamp_kind((t - 10**9) // 20_000_000)     # (stamps from 1 s, 20 ms)
+            if kind == 'fix':
                 lat_fix.append(dt)
             else:
                 lat.append(dt)
-                (lat_odo if since % 10**8 == 0 else lat_plain).append(dt)
+                (lat_odo if kind == 'odometer' else lat_plain).append(dt)
 
     def got_tf(msg) -> None:
         for tr in msg.transforms:

@@ -35,12 +35,7 @@ import numpy as np
 SKIPPED: list[str] = []
 WARM_UP, COLD, WARM = 100, 750, 750       # stamps: discarded, 20 ms apart, back to back
 PERIOD_S = 0.02
-_KINDS = ('gyro_only', 'odometer', 'fix')
-
-
-def _kind(k: int) -> str:
-    """The kind of stamp ``k`` (``bench_latency.stamp_messages``' schedule)."""
-    return 'fix' if k % 50 == 0 else 'odometer' if k % 5 == 0 else 'gyro_only'
+_KINDS = ('gyro_only', 'odometer', 'fix')       # bench_latency.stamp_kind's
 
 
 def _captured(n: int) -> list[list[tuple[str, bytes]]]:
@@ -67,9 +62,11 @@ def _captured(n: int) -> list[list[tuple[str, bytes]]]:
         if not wait_until(lambda: all(p.get_subscription_count() for p in pubs.values()),
                           10.0, spin=spin):
             raise RuntimeError('the capture topics did not match within 10 s')
-        order = [[name for name, _ in stamp_messages(k)] for k in range(n)]
+        order: list[list[str]] = []
         for k in range(n):
+            order.append([])
             for name, msg in stamp_messages(k):
+                order[-1].append(name)
                 pubs[name].publish(msg)
         want = {name: sum(names.count(name) for names in order) for name in topics}
         if not wait_until(lambda: all(len(got[m]) == want[m] for m in topics), 30.0,
@@ -83,6 +80,8 @@ def _captured(n: int) -> list[list[tuple[str, bytes]]]:
 
 def _work(stamps: list[list[tuple[str, bytes]]]) -> dict[str, dict[str, list[float]]]:
     """Seconds of each stamp's callbacks, cold and warm, by kind of stamp."""
+    from bench_latency import stamp_kind
+
     from lvnav_fusion.nodes.ekf_node import EkfNode
 
     node = EkfNode(pace_gc=True)                  # as main() makes it
@@ -101,7 +100,7 @@ def _work(stamps: list[list[tuple[str, bytes]]]) -> dict[str, dict[str, list[flo
             for topic, data in messages:
                 handlers[topic](data)
             if k >= WARM_UP:
-                out[phase][_kind(k)].append(time.perf_counter() - t0)
+                out[phase][stamp_kind(k)].append(time.perf_counter() - t0)
         if node.published < len(stamps) - WARM_UP:
             raise RuntimeError(f'ekf_node published {node.published} estimates for '
                                f'{len(stamps)} stamps')

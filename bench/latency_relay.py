@@ -13,15 +13,9 @@ from __future__ import annotations
 
 import sys
 
-_INPUTS = {
-    '/lvnav/gyro/volts': ('geometry_msgs.msg', 'Vector3Stamped'),
-    '/lvnav/odometer/pulses': ('sensor_msgs.msg', 'JointState'),
-    '/lvnav/gps/fix': ('sensor_msgs.msg', 'NavSatFix'),
-    '/lvnav/compass/heading': ('sensor_msgs.msg', 'Imu'),
-}
-
 
 def _relay():
+    from bench_latency import input_topics  # (this script's directory is on the path)
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -36,9 +30,8 @@ def _relay():
         pub.publish(bytes(template))
 
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    for topic, (module, name) in _INPUTS.items():
-        msg_type = getattr(__import__(module, fromlist=[name]), name)
-        node.create_subscription(msg_type, topic, answer if 'gyro' in topic else
+    for name, (topic, msg_type) in input_topics().items():     # the probe's inputs
+        node.create_subscription(msg_type, topic, answer if name == 'gyro' else
                                  (lambda _data: None), qos, raw=True)
     return node
 
